@@ -7,4 +7,5 @@
 //! or CSV (`output`).
 
 pub mod config;
+pub mod estimator;
 pub mod sample;

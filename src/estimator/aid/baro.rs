@@ -1,0 +1,95 @@
+//! Barometer: altitude from static pressure (ISA), with a slowly drifting
+//! bias state — the baro-inertial vertical channel of the notes (§II.3):
+//! `z_m = z + b_z + w_z`. Without GPS height the bias is not observable (the
+//! notes' example), so it is frozen then, and only the vertical position and
+//! velocity are corrected.
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::estimator::core::Core;
+use crate::estimator::options::BaroOptions;
+use crate::estimator::state::{BBARO, N, Nominal, POS};
+use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
+use crate::sample::BaroSample;
+
+/// ISA pressure altitude (ICAO standard atmosphere, troposphere):
+/// `h = T₀/L · (1 − (p/p₀)^(R L / g₀))`, with T₀ = 288.15 K, L = 6.5 K/km,
+/// p₀ = 101 325 Pa, R L / g₀ = 0.190 263.
+pub fn pressure_altitude_m(pressure_pa: f64) -> f64 {
+    44_330.769 * (1.0 - (pressure_pa / 101_325.0).powf(0.190_263))
+}
+
+/// Predicted barometric altitude: `alt_ref − p_d + b_baro`.
+pub fn predict_baro_alt(x: &Nominal, alt_ref_m: f64) -> f64 {
+    alt_ref_m - x.pos_ned_m.z + x.baro_bias_m
+}
+
+/// Innovation and Jacobian of a barometric altitude.
+pub fn baro_measurement(alt_baro_m: f64, x: &Nominal, alt_ref_m: f64, sigma_m: f64) -> Measurement<1> {
+    let mut h = SMatrix::<f64, 1, N>::zeros();
+    h[(0, POS + 2)] = -1.0;
+    h[(0, BBARO)] = 1.0;
+    Measurement {
+        innovation: SVector::<f64, 1>::new(alt_baro_m - predict_baro_alt(x, alt_ref_m)),
+        h,
+        r: SMatrix::<f64, 1, 1>::new(sigma_m * sigma_m),
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct BaroAid {
+    pub status: AidStatus,
+    opts: BaroOptions,
+    gate: Gate,
+}
+
+impl BaroAid {
+    pub fn new(opts: &BaroOptions) -> BaroAid {
+        BaroAid {
+            status: AidStatus::new("baro"),
+            opts: opts.clone(),
+            gate: Gate::from_sigma(opts.gate_sigma),
+        }
+    }
+
+    /// Fuse one sample. `bias_observable` is false while no GPS height is
+    /// fused: the bias is then frozen (Schmidt update).
+    pub fn fuse(&mut self, core: &mut Core, s: &BaroSample, bias_observable: bool) -> Option<Outcome> {
+        if !self.opts.enabled {
+            return None;
+        }
+        let alt = pressure_altitude_m(s.pressure_pa);
+        let alt_ref = match core.alt_ref_m {
+            Some(a) => a,
+            None => {
+                // First baro sample before any GPS: it defines z = 0.
+                core.alt_ref_m = Some(alt + core.x.pos_ned_m.z - core.x.baro_bias_m);
+                return None;
+            }
+        };
+        let meas = baro_measurement(alt, &core.x, alt_ref, self.opts.noise_m);
+        let frozen: &[usize] = if bias_observable { &[] } else { &[BBARO] };
+        Some(core.fuse(&meas, &self.gate, frozen, &mut self.status, s.time_us))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimator::aid::jacobian_check::{check, generic_state};
+
+    #[test]
+    fn isa_altitude_reference_points() {
+        assert!(pressure_altitude_m(101_325.0).abs() < 1e-9);
+        // ISA: 89 874.6 Pa at 1000 m, 79 495.2 Pa at 2000 m.
+        assert!((pressure_altitude_m(89_874.6) - 1000.0).abs() < 0.5);
+        assert!((pressure_altitude_m(79_495.2) - 2000.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn baro_jacobian_matches_finite_differences() {
+        let x = generic_state();
+        let m = baro_measurement(500.0, &x, 480.0, 0.5);
+        check(&x, |x| SVector::<f64, 1>::new(predict_baro_alt(x, 480.0)), &m.h, 1e-6);
+    }
+}

@@ -1,0 +1,267 @@
+//! GNSS position and horizontal velocity.
+//!
+//! - Quality checks before first use (fix type, satellites, reported accuracy,
+//!   for a continuous `good_time_s`).
+//! - σ from the receiver's `h_acc`/`v_acc`/`vel_acc` (with floors; defaults
+//!   when unknown — `eph`/`epv` are DOPs, not metres, and are never used).
+//! - Delay compensation: the fix is compared with the state at its time of
+//!   validity (timestamp − `delay_ms`) from the state history; the gain comes
+//!   from the current covariance and the correction is applied now (the usual
+//!   "delayed measurement" approximation: the error state changes little over
+//!   the delay).
+//! - Glitches: rejected by the gate; rejected continuously for
+//!   `reset_after_s` → position (and velocity) reset to GPS, counted.
+
+use nalgebra::{SMatrix, SVector, Vector2, Vector3};
+
+use crate::estimator::core::Core;
+use crate::estimator::earth::Geodetic;
+use crate::estimator::options::GpsOptions;
+use crate::estimator::state::{N, POS, VEL};
+use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
+use crate::sample::GpsSample;
+
+/// Why a fix is not usable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GpsCheck {
+    Ok,
+    FixType,
+    Satellites,
+    Accuracy,
+}
+
+pub fn quality_check(s: &GpsSample, o: &GpsOptions) -> GpsCheck {
+    if s.fix_type < o.min_fix_type {
+        return GpsCheck::FixType;
+    }
+    if let Some(n) = s.satellites
+        && n < o.min_satellites
+    {
+        return GpsCheck::Satellites;
+    }
+    if let Some(h) = s.h_acc_m
+        && h > o.max_h_acc_m
+    {
+        return GpsCheck::Accuracy;
+    }
+    GpsCheck::Ok
+}
+
+/// Position measurement: `z = p + w`, `H = [0 0 I 0 …]`.
+pub fn gps_position_measurement(
+    z_ned_m: &Vector3<f64>,
+    predicted_ned_m: &Vector3<f64>,
+    sigma_h_m: f64,
+    sigma_v_m: f64,
+) -> Measurement<3> {
+    let mut h = SMatrix::<f64, 3, N>::zeros();
+    h.fixed_view_mut::<3, 3>(0, POS)
+        .copy_from(&nalgebra::Matrix3::identity());
+    let mut r = SMatrix::<f64, 3, 3>::zeros();
+    r[(0, 0)] = sigma_h_m * sigma_h_m;
+    r[(1, 1)] = sigma_h_m * sigma_h_m;
+    r[(2, 2)] = sigma_v_m * sigma_v_m;
+    Measurement {
+        innovation: z_ned_m - predicted_ned_m,
+        h,
+        r,
+    }
+}
+
+/// Horizontal position only (when GPS height is not fused).
+pub fn gps_horizontal_position_measurement(
+    z_ned_m: &Vector3<f64>,
+    predicted_ned_m: &Vector3<f64>,
+    sigma_h_m: f64,
+) -> Measurement<2> {
+    let mut h = SMatrix::<f64, 2, N>::zeros();
+    h[(0, POS)] = 1.0;
+    h[(1, POS + 1)] = 1.0;
+    Measurement {
+        innovation: Vector2::new(z_ned_m.x - predicted_ned_m.x, z_ned_m.y - predicted_ned_m.y),
+        h,
+        r: SMatrix::<f64, 2, 2>::identity() * (sigma_h_m * sigma_h_m),
+    }
+}
+
+/// Horizontal velocity from ground speed and course: `z = v_NE + w`.
+pub fn gps_velocity_measurement(
+    vel_ne_mps: &Vector2<f64>,
+    predicted_vel_ned_mps: &Vector3<f64>,
+    sigma_mps: f64,
+) -> Measurement<2> {
+    let mut h = SMatrix::<f64, 2, N>::zeros();
+    h[(0, VEL)] = 1.0;
+    h[(1, VEL + 1)] = 1.0;
+    Measurement {
+        innovation: SVector::<f64, 2>::new(
+            vel_ne_mps.x - predicted_vel_ned_mps.x,
+            vel_ne_mps.y - predicted_vel_ned_mps.y,
+        ),
+        h,
+        r: SMatrix::<f64, 2, 2>::identity() * (sigma_mps * sigma_mps),
+    }
+}
+
+/// What the estimator must do after a GPS sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GpsEvent {
+    /// Not usable (failed checks, disabled, or not good for long enough).
+    NotReady,
+    /// Good, and there is no local origin yet: the estimator sets it here.
+    SetOrigin(Geodetic),
+    /// Fused or rejected by the gate.
+    Processed { pos: Outcome, vel: Option<Outcome> },
+    /// Rejected for too long: the state was reset to this fix.
+    Reset,
+}
+
+#[derive(Debug, Clone)]
+pub struct GpsAid {
+    pub pos: AidStatus,
+    pub vel: AidStatus,
+    pub check_failures: [u64; 3],
+    pub resets: u64,
+    good_since_us: Option<u64>,
+    opts: GpsOptions,
+    gate: Gate,
+}
+
+impl GpsAid {
+    pub fn new(opts: &GpsOptions) -> GpsAid {
+        GpsAid {
+            pos: AidStatus::new("gps_pos"),
+            vel: AidStatus::new("gps_vel"),
+            check_failures: [0; 3],
+            resets: 0,
+            good_since_us: None,
+            opts: opts.clone(),
+            gate: Gate::from_sigma(opts.gate_sigma),
+        }
+    }
+
+    pub fn options(&self) -> &GpsOptions {
+        &self.opts
+    }
+
+    /// Checks passed long enough for this fix to be used.
+    pub fn ready(&mut self, s: &GpsSample) -> bool {
+        if !self.opts.enabled {
+            return false;
+        }
+        match quality_check(s, &self.opts) {
+            GpsCheck::Ok => {}
+            fail => {
+                self.check_failures[fail as usize - 1] += 1;
+                self.good_since_us = None;
+                return false;
+            }
+        }
+        let since = *self.good_since_us.get_or_insert(s.time_us);
+        s.time_us.saturating_sub(since) as f64 * 1e-6 >= self.opts.good_time_s
+    }
+
+    pub fn sigmas(&self, s: &GpsSample) -> (f64, f64, f64) {
+        let o = &self.opts;
+        (
+            s.h_acc_m.unwrap_or(o.default_h_acc_m).max(o.min_pos_std_m),
+            s.v_acc_m.unwrap_or(o.default_v_acc_m).max(o.min_pos_std_m),
+            s.vel_acc_mps.unwrap_or(o.default_vel_acc_mps).max(o.min_vel_std_mps),
+        )
+    }
+
+    /// Time of validity of a fix, µs.
+    pub fn validity_us(&self, s: &GpsSample) -> u64 {
+        s.time_us.saturating_sub((self.opts.delay_ms * 1000.0) as u64)
+    }
+
+    pub fn on_sample(&mut self, core: &mut Core, s: &GpsSample) -> GpsEvent {
+        if !self.ready(s) {
+            return GpsEvent::NotReady;
+        }
+        let fix = Geodetic::from_deg(s.lat_deg, s.lon_deg, s.alt_msl_m);
+        let Some(frame) = core.frame else {
+            return GpsEvent::SetOrigin(fix);
+        };
+        let z = frame.to_ned(&fix);
+        let t_valid = self.validity_us(s);
+        let past = core.history.at(t_valid).unwrap_or(crate::estimator::history::PastState {
+            time_us: core.time_us,
+            vel_ned_mps: core.x.vel_ned_mps,
+            pos_ned_m: core.x.pos_ned_m,
+        });
+        let (sh, sv, svel) = self.sigmas(s);
+        let pos_outcome = if self.opts.fuse_height {
+            let m = gps_position_measurement(&z, &past.pos_ned_m, sh, sv);
+            core.fuse(&m, &self.gate, &[], &mut self.pos, s.time_us)
+        } else {
+            let m = gps_horizontal_position_measurement(&z, &past.pos_ned_m, sh);
+            core.fuse(&m, &self.gate, &[], &mut self.pos, s.time_us)
+        };
+        let vel_outcome = if s.vel_valid {
+            let past = core.history.at(t_valid).unwrap_or(past);
+            let m = gps_velocity_measurement(&Vector2::new(s.vel_n_mps, s.vel_e_mps), &past.vel_ned_mps, svel);
+            Some(core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us))
+        } else {
+            None
+        };
+        let rejecting_too_long = |st: &AidStatus| {
+            st.rejecting_since_us
+                .is_some_and(|t0| s.time_us.saturating_sub(t0) as f64 * 1e-6 >= self.opts.reset_after_s)
+        };
+        if rejecting_too_long(&self.pos) || rejecting_too_long(&self.vel) {
+            self.reset_to_fix(core, &z, &past.pos_ned_m, s, sh, sv, svel);
+            return GpsEvent::Reset;
+        }
+        GpsEvent::Processed {
+            pos: pos_outcome,
+            vel: vel_outcome,
+        }
+    }
+
+    /// Reset position (and horizontal velocity, when valid) to the fix. The
+    /// motion since the fix's time of validity is kept.
+    #[allow(clippy::too_many_arguments)]
+    fn reset_to_fix(
+        &mut self,
+        core: &mut Core,
+        z: &Vector3<f64>,
+        past_pos: &Vector3<f64>,
+        s: &GpsSample,
+        sh: f64,
+        sv: f64,
+        svel: f64,
+    ) {
+        let dpos = z - past_pos;
+        core.x.pos_ned_m += dpos;
+        core.reset_block(POS, 2, sh * sh);
+        core.reset_block(POS + 2, 1, sv * sv);
+        let mut dvel = Vector3::zeros();
+        if s.vel_valid {
+            dvel.x = s.vel_n_mps - core.x.vel_ned_mps.x;
+            dvel.y = s.vel_e_mps - core.x.vel_ned_mps.y;
+            core.x.vel_ned_mps += dvel;
+            core.reset_block(VEL, 2, svel * svel);
+        }
+        core.history.shift(&dpos, &dvel);
+        self.pos.rejecting_since_us = None;
+        self.vel.rejecting_since_us = None;
+        self.resets += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimator::aid::jacobian_check::{check, generic_state};
+
+    #[test]
+    fn gps_jacobians_match_finite_differences() {
+        let x = generic_state();
+        let z = Vector3::new(1.0, 2.0, 3.0);
+        let m = gps_position_measurement(&z, &x.pos_ned_m, 1.0, 2.0);
+        check(&x, |x| x.pos_ned_m, &m.h, 1e-6);
+        let m = gps_velocity_measurement(&Vector2::new(1.0, 2.0), &x.vel_ned_mps, 0.3);
+        check(&x, |x| Vector2::new(x.vel_ned_mps.x, x.vel_ned_mps.y), &m.h, 1e-6);
+    }
+}

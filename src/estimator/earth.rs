@@ -1,0 +1,167 @@
+//! WGS-84 earth model: normal gravity, earth rotation, and exact conversions
+//! between geodetic coordinates (lat, lon, altitude), ECEF and a local NED frame.
+//!
+//! Altitudes here are heights above the WGS-84 ellipsoid; GPS_RAW_INT reports
+//! MSL altitude. Over one flight the geoid undulation is a constant offset, so
+//! using MSL altitude as if it were ellipsoidal only shifts the local origin
+//! vertically by that constant (it does not distort the local frame).
+
+use nalgebra::{Matrix3, Vector3};
+
+/// Semi-major axis, m.
+pub const WGS84_A: f64 = 6_378_137.0;
+/// Flattening.
+pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
+/// First eccentricity squared, e² = f(2 − f).
+pub const WGS84_E2: f64 = WGS84_F * (2.0 - WGS84_F);
+/// Earth rotation rate, rad/s.
+pub const EARTH_RATE_RADPS: f64 = 7.292_115e-5;
+
+/// WGS-84 normal gravity magnitude at latitude `lat_rad` and ellipsoidal
+/// height `h_m`: Somigliana's closed formula on the ellipsoid, then the
+/// second-order free-air correction (NIMA TR8350.2, eq. 4-1 and 4-3).
+pub fn normal_gravity_mps2(lat_rad: f64, h_m: f64) -> f64 {
+    const GAMMA_E: f64 = 9.780_325_335_9; // equatorial normal gravity
+    const K: f64 = 0.001_931_852_652_41; // Somigliana constant
+    const M: f64 = 0.003_449_786_506_84; // ω²a²b/GM
+    let s2 = lat_rad.sin().powi(2);
+    let g0 = GAMMA_E * (1.0 + K * s2) / (1.0 - WGS84_E2 * s2).sqrt();
+    g0 * (1.0 - 2.0 / WGS84_A * (1.0 + WGS84_F + M - 2.0 * WGS84_F * s2) * h_m
+        + 3.0 / (WGS84_A * WGS84_A) * h_m * h_m)
+}
+
+/// Earth rotation vector expressed in NED at latitude `lat_rad`, rad/s.
+pub fn earth_rate_ned(lat_rad: f64) -> Vector3<f64> {
+    Vector3::new(
+        EARTH_RATE_RADPS * lat_rad.cos(),
+        0.0,
+        -EARTH_RATE_RADPS * lat_rad.sin(),
+    )
+}
+
+/// A geodetic position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Geodetic {
+    pub lat_rad: f64,
+    pub lon_rad: f64,
+    pub alt_m: f64,
+}
+
+impl Geodetic {
+    pub fn from_deg(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Geodetic {
+        Geodetic {
+            lat_rad: lat_deg.to_radians(),
+            lon_rad: lon_deg.to_radians(),
+            alt_m,
+        }
+    }
+
+    /// Earth-centred earth-fixed coordinates, m.
+    pub fn to_ecef(&self) -> Vector3<f64> {
+        let (sl, cl) = self.lat_rad.sin_cos();
+        let (so, co) = self.lon_rad.sin_cos();
+        let n = WGS84_A / (1.0 - WGS84_E2 * sl * sl).sqrt();
+        Vector3::new(
+            (n + self.alt_m) * cl * co,
+            (n + self.alt_m) * cl * so,
+            (n * (1.0 - WGS84_E2) + self.alt_m) * sl,
+        )
+    }
+
+    /// Inverse of [`Geodetic::to_ecef`], by Bowring's iteration (converges to
+    /// sub-millimetre in 3 iterations for any height a drone reaches).
+    pub fn from_ecef(p: &Vector3<f64>) -> Geodetic {
+        let lon = p.y.atan2(p.x);
+        let r = (p.x * p.x + p.y * p.y).sqrt();
+        let mut lat = p.z.atan2(r * (1.0 - WGS84_E2));
+        let mut alt = 0.0;
+        for _ in 0..5 {
+            let sl = lat.sin();
+            let n = WGS84_A / (1.0 - WGS84_E2 * sl * sl).sqrt();
+            alt = r / lat.cos() - n;
+            lat = p.z.atan2(r * (1.0 - WGS84_E2 * n / (n + alt)));
+        }
+        Geodetic {
+            lat_rad: lat,
+            lon_rad: lon,
+            alt_m: alt,
+        }
+    }
+
+    /// Rotation from ECEF to the NED frame at this point.
+    pub fn rot_ecef_to_ned(&self) -> Matrix3<f64> {
+        let (sl, cl) = self.lat_rad.sin_cos();
+        let (so, co) = self.lon_rad.sin_cos();
+        Matrix3::new(
+            -sl * co, -sl * so, cl, //
+            -so, co, 0.0, //
+            -cl * co, -cl * so, -sl,
+        )
+    }
+}
+
+/// A local NED frame anchored at a geodetic origin; the conversion is exact
+/// (through ECEF), so it stays correct however far the vehicle goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalFrame {
+    pub origin: Geodetic,
+    origin_ecef: Vector3<f64>,
+    r_en: Matrix3<f64>,
+}
+
+impl LocalFrame {
+    pub fn new(origin: Geodetic) -> LocalFrame {
+        LocalFrame {
+            origin,
+            origin_ecef: origin.to_ecef(),
+            r_en: origin.rot_ecef_to_ned(),
+        }
+    }
+
+    /// Geodetic → local NED, m.
+    pub fn to_ned(&self, g: &Geodetic) -> Vector3<f64> {
+        self.r_en * (g.to_ecef() - self.origin_ecef)
+    }
+
+    /// Local NED, m → geodetic.
+    pub fn to_geodetic(&self, ned: &Vector3<f64>) -> Geodetic {
+        Geodetic::from_ecef(&(self.origin_ecef + self.r_en.transpose() * ned))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_gravity_matches_published_values() {
+        // NIMA TR8350.2 table: γ_e = 9.7803253359, γ_p = 9.8321849378 m/s².
+        assert!((normal_gravity_mps2(0.0, 0.0) - 9.780_325_335_9).abs() < 1e-9);
+        assert!((normal_gravity_mps2(std::f64::consts::FRAC_PI_2, 0.0) - 9.832_184_937_8).abs() < 1e-8);
+        // Free-air gradient ≈ −3.086e-6 s⁻² per metre.
+        let d = normal_gravity_mps2(0.8, 1000.0) - normal_gravity_mps2(0.8, 0.0);
+        assert!((d + 3.086e-3).abs() < 2e-5, "{d}");
+    }
+
+    #[test]
+    fn ecef_round_trip_is_exact() {
+        let g = Geodetic::from_deg(47.397742, 8.545594, 488.0);
+        let back = Geodetic::from_ecef(&g.to_ecef());
+        assert!((back.lat_rad - g.lat_rad).abs() < 1e-12);
+        assert!((back.lon_rad - g.lon_rad).abs() < 1e-12);
+        assert!((back.alt_m - g.alt_m).abs() < 1e-6);
+    }
+
+    #[test]
+    fn local_frame_axes_point_north_east_down() {
+        let f = LocalFrame::new(Geodetic::from_deg(45.0, 7.0, 100.0));
+        let north = f.to_ned(&Geodetic::from_deg(45.0 + 1e-4, 7.0, 100.0));
+        assert!(north.x > 11.0 && north.y.abs() < 1e-6, "{north}");
+        let east = f.to_ned(&Geodetic::from_deg(45.0, 7.0 + 1e-4, 100.0));
+        assert!(east.y > 7.0 && east.x.abs() < 1e-3, "{east}");
+        let up = f.to_ned(&Geodetic::from_deg(45.0, 7.0, 110.0));
+        assert!((up.z + 10.0).abs() < 1e-6, "{up}");
+        let p = Vector3::new(1234.5, -876.25, -55.0);
+        assert!((f.to_ned(&f.to_geodetic(&p)) - p).norm() < 1e-6);
+    }
+}

@@ -1,0 +1,125 @@
+//! A short history of the nominal state, so that a delayed measurement (GPS)
+//! is compared with the state at its time of validity, not "now".
+//! Fixed capacity, allocated once: no allocation per IMU sample.
+
+use nalgebra::Vector3;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PastState {
+    pub time_us: u64,
+    pub vel_ned_mps: Vector3<f64>,
+    pub pos_ned_m: Vector3<f64>,
+}
+
+/// Ring buffer of past states, oldest first.
+#[derive(Debug, Clone)]
+pub struct History {
+    buf: Box<[PastState]>,
+    head: usize,
+    len: usize,
+}
+
+impl History {
+    pub fn with_capacity(cap: usize) -> History {
+        let empty = PastState {
+            time_us: 0,
+            vel_ned_mps: Vector3::zeros(),
+            pos_ned_m: Vector3::zeros(),
+        };
+        History {
+            buf: vec![empty; cap.max(2)].into_boxed_slice(),
+            head: 0,
+            len: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.head = 0;
+    }
+
+    pub fn push(&mut self, s: PastState) {
+        let cap = self.buf.len();
+        let idx = (self.head + self.len) % cap;
+        self.buf[idx] = s;
+        if self.len < cap {
+            self.len += 1;
+        } else {
+            self.head = (self.head + 1) % cap;
+        }
+    }
+
+    fn get(&self, i: usize) -> &PastState {
+        &self.buf[(self.head + i) % self.buf.len()]
+    }
+
+    /// Apply a correction to every stored state (after a measurement update,
+    /// so later delayed measurements see corrected history).
+    pub fn shift(&mut self, dpos: &Vector3<f64>, dvel: &Vector3<f64>) {
+        for i in 0..self.len {
+            let cap = self.buf.len();
+            let s = &mut self.buf[(self.head + i) % cap];
+            s.pos_ned_m += dpos;
+            s.vel_ned_mps += dvel;
+        }
+    }
+
+    /// The state at `time_us`, linearly interpolated; clamped to the stored span.
+    pub fn at(&self, time_us: u64) -> Option<PastState> {
+        if self.len == 0 {
+            return None;
+        }
+        let first = self.get(0);
+        if time_us <= first.time_us {
+            return Some(*first);
+        }
+        let last = self.get(self.len - 1);
+        if time_us >= last.time_us {
+            return Some(*last);
+        }
+        // Binary search for the bracketing pair.
+        let (mut lo, mut hi) = (0, self.len - 1);
+        while hi - lo > 1 {
+            let mid = (lo + hi) / 2;
+            if self.get(mid).time_us <= time_us {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let a = self.get(lo);
+        let b = self.get(hi);
+        let span = (b.time_us - a.time_us) as f64;
+        let w = if span > 0.0 {
+            (time_us - a.time_us) as f64 / span
+        } else {
+            0.0
+        };
+        Some(PastState {
+            time_us,
+            vel_ned_mps: a.vel_ned_mps.lerp(&b.vel_ned_mps, w),
+            pos_ned_m: a.pos_ned_m.lerp(&b.pos_ned_m, w),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolates_and_wraps() {
+        let mut h = History::with_capacity(4);
+        for i in 0..6u64 {
+            h.push(PastState {
+                time_us: i * 10,
+                vel_ned_mps: Vector3::new(i as f64, 0.0, 0.0),
+                pos_ned_m: Vector3::zeros(),
+            });
+        }
+        // Holds 20, 30, 40, 50.
+        assert_eq!(h.at(0).unwrap().time_us, 20);
+        assert!((h.at(35).unwrap().vel_ned_mps.x - 3.5).abs() < 1e-12);
+        assert!((h.at(99).unwrap().vel_ned_mps.x - 5.0).abs() < 1e-12);
+    }
+}

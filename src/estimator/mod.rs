@@ -1,0 +1,733 @@
+//! The estimator: hybrid inertial navigation with an error-state
+//! (multiplicative) Kalman filter. It knows nothing of MAVLink or sockets: it
+//! takes the decoded SI samples (`crate::sample`) in time order and returns an
+//! [`Estimate`] on every IMU sample once initialized, so `run` and `replay`
+//! share it.
+//!
+//! Life cycle (`NavMode`): `waiting` (detect rest from the IMU) → coarse
+//! alignment (roll/pitch from the mean specific force, gyro bias from the
+//! mean rate, heading from the magnetometer with declination) → `aligning`
+//! (zero-velocity, zero-rate and tilt updates until the covariance says
+//! aligned) → `navigating` / `dead_reckoning` (whether GPS is being fused).
+//! Without rest, an air start initializes from GPS velocity and the
+//! magnetometer.
+//!
+//! | module | owns |
+//! |---|---|
+//! | `state` | nominal state, error-state layout, injection |
+//! | `predict` | strapdown integration, covariance propagation (first order / Van Loan) |
+//! | `update` | the one measurement update (gate, Joseph form), `AidStatus` |
+//! | `core` | nominal + covariance + history, `predict`/`fuse` |
+//! | `aid/*` | one file per aiding source: gps, baro, mag, zero_velocity, tilt |
+//! | `rest` | rest detector |
+//! | `observability` | rank analysis of the linearized model |
+//! | `earth`, `magfield` | WGS-84 gravity and geodesy; the WMM |
+
+pub mod aid;
+pub mod core;
+pub mod earth;
+mod estimate;
+pub mod history;
+pub mod magfield;
+pub mod observability;
+pub mod options;
+pub mod predict;
+pub mod rest;
+pub mod state;
+pub mod update;
+
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use tracing::{info, warn};
+
+pub use estimate::{Estimate, NavMode};
+pub use options::EstimatorOptions;
+
+use self::aid::baro::{BaroAid, pressure_altitude_m};
+use self::aid::gps::{GpsAid, GpsEvent};
+use self::aid::mag::{MagAid, mag_heading};
+use self::aid::tilt::TiltAid;
+use self::aid::zero_velocity::ZeroVelocityAid;
+use self::core::Core;
+use self::earth::{Geodetic, LocalFrame};
+use self::magfield::{EarthField, parse_date, wmm_field};
+use self::predict::{Discretization, ProcessNoise};
+use self::rest::{RestDetector, RestThresholds};
+use self::state::{
+    ATT, BA, BBARO, BG, CORE, Cov, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask, VEL,
+};
+use self::update::AidStatus;
+use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
+
+/// A longer IMU gap than this resets the estimator, s.
+const MAX_IMU_GAP_S: f64 = 1.0;
+/// Gaps longer than this are integrated in sub-steps of at most this, s.
+const MAX_IMU_STEP_S: f64 = 0.02;
+
+/// Counters of what the estimator saw and did (for summaries).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EstimatorCounters {
+    pub imu_samples: u64,
+    pub imu_nonpositive_dt: u64,
+    pub imu_gaps: u64,
+    pub nonfinite_inputs: u64,
+    pub resets: u64,
+    pub estimates: u64,
+}
+
+/// Why the estimator was reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResetReason {
+    AutopilotReboot,
+    ImuGap,
+    NonFinite,
+    Requested,
+}
+
+impl ResetReason {
+    pub fn describe(self) -> &'static str {
+        match self {
+            ResetReason::AutopilotReboot => "autopilot reboot (boot time jumped backwards)",
+            ResetReason::ImuGap => "IMU gap longer than 1 s",
+            ResetReason::NonFinite => "non-finite state or covariance (guarded)",
+            ResetReason::Requested => "requested",
+        }
+    }
+}
+
+pub struct Estimator {
+    opts: EstimatorOptions,
+    core: Core,
+    mode: NavMode,
+    rest: RestDetector,
+    gps: GpsAid,
+    baro: BaroAid,
+    mag: MagAid,
+    zupt: ZeroVelocityAid,
+    tilt: TiltAid,
+    model_date: world_magnetic_model::time::Date,
+    last_imu: Option<ImuSample>,
+    first_imu_us: Option<u64>,
+    rest_since_us: Option<u64>,
+    align_started_us: Option<u64>,
+    last_mag: Option<MagSample>,
+    last_gps: Option<GpsSample>,
+    last_baro_alt_m: Option<f64>,
+    /// Declination used at alignment (to correct yaw when the location becomes known).
+    declination_used_rad: f64,
+    /// Position offset from the start to the local origin (see `Estimate::pos_rel_start_ned_m`).
+    start_offset_ned_m: Vector3<f64>,
+    static_mask: StateMask,
+    unobservable: Vec<&'static str>,
+    reset_counter: u8,
+    pub counters: EstimatorCounters,
+    last_reset: Option<ResetReason>,
+}
+
+impl Estimator {
+    pub fn new(opts: &EstimatorOptions) -> Estimator {
+        let static_mask = configured_mask(opts);
+        let unobservable = observability::unobservable_in_motion(opts);
+        let mut mask = static_mask;
+        for name in &unobservable {
+            if let Some(i) = STATE_NAMES.iter().position(|n| n == name)
+                && i >= CORE
+            {
+                mask.0[i] = false;
+            }
+        }
+        if !unobservable.is_empty() {
+            warn!(
+                states = ?unobservable,
+                "not observable with the configured sensors; the non-navigation ones are frozen"
+            );
+        }
+        let model_date = parse_date(&opts.mag.model_date)
+            .unwrap_or_else(|| parse_date("2026-07-01").expect("valid date"));
+        let mut e = Estimator {
+            opts: opts.clone(),
+            core: new_core(opts, mask),
+            mode: NavMode::Waiting,
+            rest: new_rest(opts),
+            gps: GpsAid::new(&opts.gps),
+            baro: BaroAid::new(&opts.baro),
+            mag: MagAid::new(&opts.mag),
+            zupt: ZeroVelocityAid::new(&opts.zupt),
+            tilt: TiltAid::new(&opts.tilt),
+            model_date,
+            last_imu: None,
+            first_imu_us: None,
+            rest_since_us: None,
+            align_started_us: None,
+            last_mag: None,
+            last_gps: None,
+            last_baro_alt_m: None,
+            declination_used_rad: 0.0,
+            start_offset_ned_m: Vector3::zeros(),
+            static_mask: mask,
+            unobservable,
+            reset_counter: 0,
+            counters: EstimatorCounters::default(),
+            last_reset: None,
+        };
+        e.mag.model = e.field_at(opts.filter.default_lat_deg, opts.filter.default_lon_deg, opts.filter.default_alt_m);
+        e
+    }
+
+    pub fn mode(&self) -> NavMode {
+        self.mode
+    }
+
+    pub fn reset_counter(&self) -> u8 {
+        self.reset_counter
+    }
+
+    pub fn last_reset(&self) -> Option<ResetReason> {
+        self.last_reset
+    }
+
+    /// States found unobservable for the configured sensors (in motion).
+    pub fn unobservable_states(&self) -> &[&'static str] {
+        &self.unobservable
+    }
+
+    /// The aiding sources' status records.
+    pub fn aid_status(&self) -> [AidStatus; 8] {
+        [
+            self.gps.pos,
+            self.gps.vel,
+            self.baro.status,
+            self.mag.status_3d,
+            self.mag.status_heading,
+            self.zupt.velocity,
+            self.zupt.angular_rate,
+            self.tilt.status,
+        ]
+    }
+
+    pub fn gps_resets(&self) -> u64 {
+        self.gps.resets
+    }
+
+    pub fn mag_disturbed(&self) -> u64 {
+        self.mag.disturbed
+    }
+
+    /// The nominal state (for tests and diagnostics).
+    pub fn nominal(&self) -> &Nominal {
+        &self.core.x
+    }
+
+    /// The error covariance (as of the last propagation).
+    pub fn covariance(&self) -> &Cov {
+        &self.core.p
+    }
+
+    /// Full reset (e.g. after an autopilot reboot): back to `waiting`.
+    pub fn reset(&mut self, reason: ResetReason) {
+        warn!(reason = reason.describe(), "estimator reset");
+        self.core = new_core(&self.opts, self.static_mask);
+        self.mode = NavMode::Waiting;
+        self.rest.clear();
+        self.mag.clear();
+        self.zupt.clear();
+        self.tilt.clear();
+        self.gps = GpsAid::new(&self.opts.gps);
+        self.last_imu = None;
+        self.first_imu_us = None;
+        self.rest_since_us = None;
+        self.align_started_us = None;
+        self.last_mag = None;
+        self.last_gps = None;
+        self.last_baro_alt_m = None;
+        self.start_offset_ned_m = Vector3::zeros();
+        self.mag.model = self.field_at(
+            self.opts.filter.default_lat_deg,
+            self.opts.filter.default_lon_deg,
+            self.opts.filter.default_alt_m,
+        );
+        self.bump_reset_counter();
+        self.counters.resets += 1;
+        self.last_reset = Some(reason);
+    }
+
+    fn bump_reset_counter(&mut self) {
+        self.reset_counter = self.reset_counter.wrapping_add(1);
+    }
+
+    /// Process one time-ordered sample; returns an estimate on IMU samples
+    /// once initialized.
+    pub fn process(&mut self, sample: &Sample) -> Option<Estimate> {
+        let out = match sample {
+            Sample::Imu(s) => return self.on_imu(s),
+            Sample::Baro(s) => self.on_baro(s),
+            Sample::Mag(s) => self.on_mag(s),
+            Sample::Gps(s) => self.on_gps(s),
+        };
+        self.guard_finite();
+        out
+    }
+
+    fn guard_finite(&mut self) {
+        if !self.core.is_finite() {
+            self.reset(ResetReason::NonFinite);
+        }
+    }
+
+    fn on_imu(&mut self, s: &ImuSample) -> Option<Estimate> {
+        if !(s.accel_mps2.iter().all(|v| v.is_finite()) && s.gyro_radps.iter().all(|v| v.is_finite())) {
+            self.counters.nonfinite_inputs += 1;
+            return None;
+        }
+        self.counters.imu_samples += 1;
+        let Some(prev) = self.last_imu else {
+            self.last_imu = Some(*s);
+            self.first_imu_us = Some(s.time_us);
+            self.rest.push(s.time_us, s.gyro_radps, s.accel_mps2);
+            return None;
+        };
+        if s.time_us <= prev.time_us {
+            self.counters.imu_nonpositive_dt += 1;
+            return None;
+        }
+        let dt = (s.time_us - prev.time_us) as f64 * 1e-6;
+        if dt > MAX_IMU_GAP_S {
+            self.counters.imu_gaps += 1;
+            if self.mode != NavMode::Waiting {
+                self.reset(ResetReason::ImuGap);
+            }
+            self.last_imu = Some(*s);
+            self.first_imu_us = Some(s.time_us);
+            return None;
+        }
+        self.last_imu = Some(*s);
+        self.rest.push(s.time_us, s.gyro_radps, s.accel_mps2);
+        let at_rest = self.rest.at_rest(self.core.gravity_mps2());
+
+        if self.mode == NavMode::Waiting {
+            self.try_initialize(s, at_rest);
+            return None;
+        }
+
+        // Strapdown prediction (sub-stepped over short gaps).
+        let steps = (dt / MAX_IMU_STEP_S).ceil().max(1.0);
+        let h = dt / steps;
+        for k in 0..steps as u64 {
+            let t = prev.time_us + ((k + 1) as f64 * h * 1e6) as u64;
+            self.core.predict(t.min(s.time_us), &s.gyro_radps, &s.accel_mps2, h);
+        }
+        self.core.time_us = s.time_us;
+
+        self.quiet_updates(s.time_us, at_rest);
+        self.update_mode(s.time_us, at_rest);
+        self.guard_finite();
+        if self.mode == NavMode::Waiting {
+            return None;
+        }
+        self.counters.estimates += 1;
+        Some(self.estimate(s))
+    }
+
+    /// Zero-velocity / zero-rate / tilt updates when the IMU says quiet.
+    fn quiet_updates(&mut self, time_us: u64, at_rest: bool) {
+        let Some(stats) = self.rest.stats() else { return };
+        if at_rest {
+            self.zupt.on_rest(&mut self.core, time_us, &stats.mean_gyro);
+            self.tilt.on_quiet(&mut self.core, time_us, &stats.mean_accel, 1.0);
+        } else if self.mode == NavMode::DeadReckoning
+            && (stats.mean_accel.norm() - self.core.gravity_mps2()).abs() < 0.3
+            && stats.mean_gyro.norm() < 0.2
+        {
+            // No GPS, low dynamics: a loose inclinometer keeps tilt bounded.
+            self.tilt.on_quiet(&mut self.core, time_us, &stats.mean_accel, 5.0);
+        }
+    }
+
+    fn update_mode(&mut self, time_us: u64, at_rest: bool) {
+        let gps_ok = self.gps.pos.since_fused_s(time_us) < self.opts.gps.timeout_s;
+        match self.mode {
+            NavMode::Aligning => {
+                let started = self.align_started_us.unwrap_or(time_us);
+                let elapsed = time_us.saturating_sub(started) as f64 * 1e-6;
+                let std = self.att_std_rpy();
+                let tilt_ok = std.x.max(std.y) <= self.opts.align.tilt_std_deg.to_radians();
+                let yaw_ok = std.z <= self.opts.align.yaw_std_deg.to_radians() || !self.opts.mag.enabled;
+                let done = elapsed >= self.opts.align.min_fine_s && tilt_ok && yaw_ok;
+                if done || !at_rest {
+                    self.mode = if gps_ok { NavMode::Navigating } else { NavMode::DeadReckoning };
+                    if done {
+                        info!(
+                            t_s = time_us as f64 * 1e-6,
+                            tilt_std_deg = std.x.max(std.y).to_degrees(),
+                            yaw_std_deg = std.z.to_degrees(),
+                            "aligned"
+                        );
+                    } else {
+                        warn!(t_s = time_us as f64 * 1e-6, "motion before fine alignment completed");
+                    }
+                }
+            }
+            NavMode::Navigating if !gps_ok => {
+                info!(t_s = time_us as f64 * 1e-6, "GPS not fused: dead reckoning");
+                self.mode = NavMode::DeadReckoning;
+            }
+            NavMode::DeadReckoning if gps_ok => {
+                info!(t_s = time_us as f64 * 1e-6, "GPS fused: navigating");
+                self.mode = NavMode::Navigating;
+            }
+            _ => {}
+        }
+    }
+
+    fn try_initialize(&mut self, s: &ImuSample, at_rest: bool) {
+        if at_rest {
+            let since = *self.rest_since_us.get_or_insert(s.time_us);
+            if s.time_us.saturating_sub(since) as f64 * 1e-6 >= self.opts.align.min_rest_s {
+                self.coarse_align(s.time_us);
+            }
+            return;
+        }
+        self.rest_since_us = None;
+        let waited = s.time_us.saturating_sub(self.first_imu_us.unwrap_or(s.time_us)) as f64 * 1e-6;
+        if waited < self.opts.align.air_start_after_s {
+            return;
+        }
+        if let Some(g) = self.last_gps
+            && g.vel_valid
+            && s.time_us.saturating_sub(g.time_us) < 500_000
+            && self.gps.ready(&g)
+        {
+            self.air_start(s, &g);
+        }
+    }
+
+    /// Coarse alignment from the rest window (notes §III: gyro bias at rest;
+    /// the inclinometer gives roll and pitch; the magnetometer gives heading).
+    fn coarse_align(&mut self, time_us: u64) {
+        let stats = self.rest.stats().expect("at rest implies a full window");
+        let f = stats.mean_accel;
+        let roll = (-f.y).atan2(-f.z);
+        let pitch = f.x.atan2((f.y * f.y + f.z * f.z).sqrt());
+        let declination = self.mag.declination_rad();
+        let (yaw, yaw_std) = match (self.opts.mag.enabled, self.last_mag) {
+            (true, Some(m)) => (mag_heading(&m.field_gauss, roll, pitch, declination), 10f64.to_radians()),
+            _ => (0.0, std::f64::consts::PI),
+        };
+        self.declination_used_rad = declination;
+        let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        let x = &mut self.core.x;
+        x.q_nb = q;
+        x.vel_ned_mps = Vector3::zeros();
+        x.pos_ned_m = Vector3::zeros();
+        x.gyro_bias_radps = stats.mean_gyro - q.inverse_transform_vector(&self.core.earth_rate_n);
+        x.accel_bias_mps2 = Vector3::zeros();
+        x.baro_bias_m = 0.0;
+        self.init_mag_states(&q);
+        let o = &self.opts;
+        let tilt_std = (o.imu.accel_turn_on_bias_max / 3.0 / self.core.gravity_mps2()).max(1f64.to_radians());
+        let n = stats.n as f64;
+        let bg_std = (stats.gyro_std / n.sqrt()).max(0.02 * o.imu.gyro_turn_on_bias_max / 3.0);
+        self.init_covariance(tilt_std, yaw_std, 0.05, 1.0, bg_std);
+        self.core.history.clear();
+        self.mode = NavMode::Aligning;
+        self.align_started_us = Some(time_us);
+        self.core.time_us = time_us;
+        info!(
+            t_s = time_us as f64 * 1e-6,
+            roll_deg = roll.to_degrees(),
+            pitch_deg = pitch.to_degrees(),
+            yaw_deg = yaw.to_degrees(),
+            "coarse alignment from rest"
+        );
+    }
+
+    /// Start in the air: tilt from the mean specific force (assumes low
+    /// acceleration), heading from the magnetometer or else the GPS course,
+    /// velocity and position from GPS, all with wide uncertainties.
+    fn air_start(&mut self, s: &ImuSample, g: &GpsSample) {
+        let f = self.rest.stats().map(|st| st.mean_accel).unwrap_or(s.accel_mps2);
+        let roll = (-f.y).atan2(-f.z);
+        let pitch = f.x.atan2((f.y * f.y + f.z * f.z).sqrt());
+        let course = g.vel_e_mps.atan2(g.vel_n_mps);
+        let speed = g.vel_n_mps.hypot(g.vel_e_mps);
+        let declination = self.mag.declination_rad();
+        let (yaw, yaw_std) = match (self.opts.mag.enabled, self.last_mag) {
+            (true, Some(m)) => (mag_heading(&m.field_gauss, roll, pitch, declination), 15f64.to_radians()),
+            _ if speed > 3.0 => (course, 30f64.to_radians()),
+            _ => (0.0, std::f64::consts::PI),
+        };
+        self.declination_used_rad = declination;
+        let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        let x = &mut self.core.x;
+        x.q_nb = q;
+        x.vel_ned_mps = Vector3::new(g.vel_n_mps, g.vel_e_mps, 0.0);
+        x.pos_ned_m = Vector3::zeros();
+        x.gyro_bias_radps = Vector3::zeros();
+        x.accel_bias_mps2 = Vector3::zeros();
+        self.init_mag_states(&q);
+        let o = &self.opts;
+        let tilt_std = o.align.air_start_tilt_std_deg.to_radians();
+        let (sh, _, svel) = self.gps.sigmas(g);
+        self.init_covariance(tilt_std, yaw_std, svel.max(1.0), sh, o.imu.gyro_turn_on_bias_max / 3.0);
+        self.core.history.clear();
+        self.core.time_us = s.time_us;
+        self.set_origin(Geodetic::from_deg(g.lat_deg, g.lon_deg, g.alt_msl_m), g);
+        self.mode = NavMode::Navigating;
+        self.align_started_us = Some(s.time_us);
+        info!(
+            t_s = s.time_us as f64 * 1e-6,
+            roll_deg = roll.to_degrees(),
+            pitch_deg = pitch.to_degrees(),
+            yaw_deg = yaw.to_degrees(),
+            "air start (no rest seen): initialized from GPS velocity and the magnetometer"
+        );
+    }
+
+    fn init_mag_states(&mut self, q: &UnitQuaternion<f64>) {
+        let x = &mut self.core.x;
+        x.mag_bias_body_gauss = Vector3::zeros();
+        x.mag_earth_ned_gauss = match (&self.mag.model, self.last_mag) {
+            (Some(m), _) => m.ned_gauss,
+            (None, Some(m)) => q * m.field_gauss,
+            (None, None) => Vector3::zeros(),
+        };
+    }
+
+    fn init_covariance(&mut self, tilt_std: f64, yaw_std: f64, vel_std: f64, pos_std: f64, bg_std: f64) {
+        let o = &self.opts;
+        let mut p = Cov::zeros();
+        let mut set = |start: usize, len: usize, sd: f64| {
+            for i in start..start + len {
+                p[(i, i)] = sd * sd;
+            }
+        };
+        set(ATT, 2, tilt_std);
+        set(ATT + 2, 1, yaw_std);
+        set(VEL, 3, vel_std);
+        set(POS, 3, pos_std);
+        set(BG, 3, bg_std);
+        set(BA, 3, o.imu.accel_turn_on_bias_max / 3.0);
+        set(BBARO, 1, o.baro.initial_bias_std_m);
+        set(MAG_N, 3, o.mag.initial_earth_field_std_gauss);
+        set(MAG_B, 3, o.mag.initial_bias_std_gauss);
+        self.core.p = p;
+        self.core.clear_accumulator();
+    }
+
+    fn field_at(&self, lat_deg: f64, lon_deg: f64, alt_m: f64) -> Option<EarthField> {
+        wmm_field(lat_deg, lon_deg, alt_m, self.model_date)
+    }
+
+    /// The first good fix sets the local origin: position re-referenced to
+    /// it (keeping the motion since the fix's time of validity), the
+    /// barometer bias set so that baro and GPS agree, gravity and the
+    /// magnetic model evaluated there, and the heading corrected for the
+    /// difference between the declination used at alignment and the real one.
+    fn set_origin(&mut self, fix: Geodetic, g: &GpsSample) {
+        let t_valid = self.gps.validity_us(g);
+        let past = self.core.history.at(t_valid).map(|p| p.pos_ned_m).unwrap_or(self.core.x.pos_ned_m);
+        let dpos = -past;
+        self.core.x.pos_ned_m += dpos;
+        self.core.history.shift(&dpos, &Vector3::zeros());
+        self.start_offset_ned_m -= dpos;
+        let (sh, sv, _) = self.gps.sigmas(g);
+        self.core.reset_block(POS, 2, sh * sh);
+        self.core.reset_block(POS + 2, 1, sv * sv);
+        self.core.frame = Some(LocalFrame::new(fix));
+        self.core.alt_ref_m = Some(fix.alt_m);
+        self.core.x.baro_bias_m = match self.last_baro_alt_m {
+            Some(h) => h - (fix.alt_m - self.core.x.pos_ned_m.z),
+            None => 0.0,
+        };
+        self.core.reset_block(BBARO, 1, self.opts.baro.initial_bias_std_m.powi(2));
+        self.core.set_location(fix.lat_rad, fix.alt_m);
+        let field = self.field_at(g.lat_deg, g.lon_deg, g.alt_msl_m);
+        if field.is_some() {
+            self.mag.model = field;
+        }
+        let new_decl = self.mag.declination_rad();
+        let d_decl = new_decl - self.declination_used_rad;
+        if self.opts.mag.enabled && self.last_mag.is_some() && d_decl.abs() > 1e-6 {
+            let rz = UnitQuaternion::from_rotation_matrix(&Rotation3::from_axis_angle(&Vector3::z_axis(), d_decl));
+            self.core.x.q_nb = rz * self.core.x.q_nb;
+        }
+        self.declination_used_rad = new_decl;
+        if let Some(m) = self.mag.model {
+            self.core.x.mag_earth_ned_gauss = m.ned_gauss;
+            self.core
+                .reset_block(MAG_N, 3, self.opts.mag.initial_earth_field_std_gauss.powi(2));
+        }
+        self.bump_reset_counter();
+        info!(
+            lat_deg = g.lat_deg,
+            lon_deg = g.lon_deg,
+            alt_m = g.alt_msl_m,
+            declination_deg = new_decl.to_degrees(),
+            "local origin set at the first good GPS fix"
+        );
+    }
+
+    fn on_baro(&mut self, s: &BaroSample) -> Option<Estimate> {
+        if !s.pressure_pa.is_finite() || s.pressure_pa <= 0.0 {
+            self.counters.nonfinite_inputs += 1;
+            return None;
+        }
+        self.last_baro_alt_m = Some(pressure_altitude_m(s.pressure_pa));
+        if self.mode == NavMode::Waiting {
+            return None;
+        }
+        let gps_height = self.opts.gps.fuse_height
+            && self.gps.pos.since_fused_s(s.time_us) < self.opts.gps.timeout_s;
+        self.baro.fuse(&mut self.core, s, gps_height);
+        None
+    }
+
+    fn on_mag(&mut self, s: &MagSample) -> Option<Estimate> {
+        if !s.field_gauss.iter().all(|v| v.is_finite()) {
+            self.counters.nonfinite_inputs += 1;
+            return None;
+        }
+        self.last_mag = Some(*s);
+        if self.mode == NavMode::Waiting {
+            return None;
+        }
+        self.mag.on_sample(&mut self.core, s);
+        None
+    }
+
+    fn on_gps(&mut self, s: &GpsSample) -> Option<Estimate> {
+        if !(s.lat_deg.is_finite() && s.lon_deg.is_finite() && s.alt_msl_m.is_finite()) {
+            self.counters.nonfinite_inputs += 1;
+            return None;
+        }
+        self.last_gps = Some(*s);
+        if self.mode == NavMode::Waiting {
+            self.gps.ready(s);
+            return None;
+        }
+        match self.gps.on_sample(&mut self.core, s) {
+            GpsEvent::SetOrigin(fix) => self.set_origin(fix, s),
+            GpsEvent::Reset => {
+                warn!(t_s = s.time_us as f64 * 1e-6, "GPS rejected for too long: position reset to GPS");
+                self.bump_reset_counter();
+            }
+            GpsEvent::Processed { .. } => {
+                if let Some(frame) = self.core.frame {
+                    let here = frame.to_geodetic(&self.core.x.pos_ned_m);
+                    self.core.set_location(here.lat_rad, here.alt_m);
+                }
+            }
+            GpsEvent::NotReady => {}
+        }
+        None
+    }
+
+    fn att_std_rpy(&self) -> Vector3<f64> {
+        let p_att = self.core.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
+        let (_, _, yaw) = self.core.x.q_nb.euler_angles();
+        let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner();
+        let p_h = rz.transpose() * p_att * rz;
+        Vector3::new(p_h[(0, 0)].max(0.0).sqrt(), p_h[(1, 1)].max(0.0).sqrt(), p_att[(2, 2)].max(0.0).sqrt())
+    }
+
+    fn estimate(&self, s: &ImuSample) -> Estimate {
+        let x = &self.core.x;
+        let p = &self.core.p;
+        let diag_sqrt = |i: usize| Vector3::new(p[(i, i)].sqrt(), p[(i + 1, i + 1)].sqrt(), p[(i + 2, i + 2)].sqrt());
+        let lla = self.core.frame.map(|f| {
+            let g = f.to_geodetic(&x.pos_ned_m);
+            (g.lat_rad.to_degrees(), g.lon_rad.to_degrees(), g.alt_m)
+        });
+        Estimate {
+            time_us: s.time_us,
+            mode: self.mode,
+            q_nb: x.q_nb,
+            vel_ned_mps: x.vel_ned_mps,
+            pos_ned_m: self.core.frame.map(|_| x.pos_ned_m),
+            pos_rel_start_ned_m: x.pos_ned_m + self.start_offset_ned_m,
+            lat_lon_alt: lla,
+            gyro_bias_radps: x.gyro_bias_radps,
+            accel_bias_mps2: x.accel_bias_mps2,
+            angular_rate_body_radps: s.gyro_radps - x.gyro_bias_radps,
+            pos_std_ned_m: diag_sqrt(POS),
+            vel_std_ned_mps: diag_sqrt(VEL),
+            att_std_rpy_rad: self.att_std_rpy(),
+            cov_att_vel_pos: p.fixed_view::<9, 9>(0, 0).into_owned(),
+            reset_counter: self.reset_counter,
+        }
+    }
+}
+
+/// States frozen by configuration (sensors disabled, optional states off).
+fn configured_mask(o: &EstimatorOptions) -> StateMask {
+    let mut m = StateMask::all();
+    if !o.imu.estimate_accel_bias {
+        m.set_block(BA, 3, false);
+    }
+    if !o.baro.enabled {
+        m.set_block(BBARO, 1, false);
+    }
+    if !o.mag.enabled {
+        m.set_block(MAG_N, 6, false);
+    }
+    m
+}
+
+fn new_rest(o: &EstimatorOptions) -> RestDetector {
+    let z = &o.zupt;
+    RestDetector::new(
+        RestThresholds {
+            window_s: z.window_s,
+            gyro_max_radps: z.gyro_max_radps,
+            gyro_std_max_radps: z.gyro_std_max_radps,
+            accel_std_max_mps2: z.accel_std_max_mps2,
+            accel_norm_tolerance_mps2: z.accel_norm_tolerance_mps2,
+        },
+        // Enough for the window at 2 kHz.
+        (z.window_s * 2000.0).ceil() as usize + 8,
+    )
+}
+
+/// Continuous process noise from the sensor figures (see `options`).
+pub fn process_noise(o: &EstimatorOptions) -> ProcessNoise {
+    let mut q = [0.0; N];
+    let mut set = |start: usize, len: usize, v: f64| {
+        for qi in q.iter_mut().skip(start).take(len) {
+            *qi = v;
+        }
+    };
+    set(ATT, 3, o.imu.gyro_noise_density.powi(2));
+    set(VEL, 3, o.imu.accel_noise_density.powi(2));
+    set(BG, 3, o.imu.gyro_bias_random_walk.powi(2));
+    set(BA, 3, o.imu.accel_bias_random_walk.powi(2));
+    set(BBARO, 1, o.baro.bias_random_walk.powi(2));
+    set(MAG_N, 3, o.mag.earth_field_random_walk.powi(2));
+    set(MAG_B, 3, o.mag.bias_random_walk.powi(2));
+    ProcessNoise { qc_diag: q }
+}
+
+fn new_core(o: &EstimatorOptions, mask: StateMask) -> Core {
+    let f = &o.filter;
+    let mut floors = [0.0; N];
+    for (i, fl) in floors.iter_mut().enumerate() {
+        *fl = match i {
+            ATT..=2 => f.min_att_std_deg.to_radians().powi(2),
+            VEL..=5 => f.min_vel_std_mps.powi(2),
+            POS..=8 => f.min_pos_std_m.powi(2),
+            _ => 0.0,
+        };
+    }
+    let disc = if f.discretization == "exact" {
+        Discretization::Exact
+    } else {
+        Discretization::FirstOrder
+    };
+    Core::new(
+        process_noise(o),
+        disc,
+        f.covariance_period_ms * 1e-3,
+        floors,
+        mask,
+        f.default_lat_deg.to_radians(),
+        f.default_alt_m,
+    )
+}

@@ -1,0 +1,273 @@
+//! Observability of the linearized error model (notes §II: "the sensors must
+//! make every state kept in the filter's design model observable").
+//!
+//! For a piecewise-constant model `(Φ_k, H_k)` held over segments, the total
+//! observability matrix stacks `H_k Φ_k^j Ψ_k` for `j = 0 … n−1`, where `Ψ_k`
+//! is the transition from the first segment to segment `k`. The state is
+//! observable iff it has full column rank (Goshen-Meskin & Bar-Itzhack, 1992).
+//! A state is reported unobservable when it has a significant component in
+//! the null space.
+//!
+//! `mavnav check` prints this analysis for the configured sensors, at rest
+//! and in motion; `run`/`replay` freeze the non-navigation states found
+//! unobservable in motion.
+
+use nalgebra::{DMatrix, Matrix3, UnitQuaternion, Vector3};
+
+use super::aid::baro::baro_measurement;
+use super::aid::gps::{gps_position_measurement, gps_velocity_measurement};
+use super::aid::mag::mag_3d_measurement;
+use super::aid::tilt::tilt_measurement;
+use super::aid::zero_velocity::{zero_rate_measurement, zero_velocity_measurement};
+use super::options::EstimatorOptions;
+use super::predict::{CovAccumulator, core_a};
+use super::state::{BA, BBARO, CORE, MAG_B, MAG_N, N, Nominal, STATE_NAMES};
+
+/// Result of one analysis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observability {
+    pub rank: usize,
+    pub dim: usize,
+    /// Indices (into the analysed state list) with a significant null-space component.
+    pub unobservable: Vec<usize>,
+    /// Basis of the unobservable subspace (columns), for printing combinations.
+    pub null_space: Vec<Vec<f64>>,
+}
+
+/// Analyse a sequence of segments `(Φ_k, H_k)`.
+pub fn analyze(segments: &[(DMatrix<f64>, DMatrix<f64>)]) -> Observability {
+    let n = segments[0].0.nrows();
+    let mut rows: Vec<DMatrix<f64>> = Vec::new();
+    let mut psi = DMatrix::<f64>::identity(n, n);
+    for (phi, h) in segments {
+        let mut m = psi.clone();
+        for _ in 0..n {
+            rows.push(h * &m);
+            m = phi * m;
+        }
+        psi = m;
+    }
+    let total_rows: usize = rows.iter().map(|r| r.nrows()).sum();
+    let mut o = DMatrix::<f64>::zeros(total_rows, n);
+    let mut r0 = 0;
+    for r in rows {
+        o.view_mut((r0, 0), (r.nrows(), n)).copy_from(&r);
+        r0 += r.nrows();
+    }
+    // Normalize rows so that growing powers of Φ do not swamp the rank test.
+    for mut row in o.row_iter_mut() {
+        let norm = row.norm();
+        if norm > 0.0 {
+            row /= norm;
+        }
+    }
+    let svd = o.svd(false, true);
+    let v_t = svd.v_t.expect("requested V");
+    let smax = svd.singular_values.iter().cloned().fold(0.0, f64::max);
+    let tol = smax * 1e-7 * n as f64;
+    let mut rank = 0;
+    let mut null_space = Vec::new();
+    for (i, s) in svd.singular_values.iter().enumerate() {
+        if *s > tol {
+            rank += 1;
+        } else {
+            null_space.push(v_t.row(i).iter().cloned().collect::<Vec<f64>>());
+        }
+    }
+    // SVD of a tall matrix returns min(rows, n) singular values.
+    for extra in svd.singular_values.len()..n {
+        let _ = extra;
+    }
+    let mut unobservable = Vec::new();
+    for i in 0..n {
+        let weight: f64 = null_space.iter().map(|v| v[i] * v[i]).sum();
+        if weight > 0.05 {
+            unobservable.push(i);
+        }
+    }
+    Observability {
+        rank,
+        dim: n,
+        unobservable,
+        null_space,
+    }
+}
+
+/// The notes' baro-inertial example (§II.3): state `[z, v_z, b_Az, b_z]`,
+/// `ż = v_z`, `v̇_z = A_zm − b_Az − g`, baro `z_m = z + b_z`. With
+/// `with_baro_bias = false` the state is `[z, v_z, b_Az]`.
+pub fn baro_inertial_example(with_baro_bias: bool) -> Observability {
+    let n = if with_baro_bias { 4 } else { 3 };
+    let dt = 0.1;
+    let mut phi = DMatrix::<f64>::identity(n, n);
+    phi[(0, 1)] = dt;
+    phi[(0, 2)] = -0.5 * dt * dt;
+    phi[(1, 2)] = -dt;
+    let mut h = DMatrix::<f64>::zeros(1, n);
+    h[(0, 0)] = 1.0;
+    if with_baro_bias {
+        h[(0, 3)] = 1.0;
+    }
+    analyze(&[(phi, h)])
+}
+
+/// The operating condition analysed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Condition {
+    AtRest,
+    InMotion,
+}
+
+/// One line of the report for the configured filter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfiguredReport {
+    pub condition: Condition,
+    pub analysed_states: Vec<&'static str>,
+    pub rank: usize,
+    pub unobservable: Vec<&'static str>,
+}
+
+fn state_at(roll: f64, pitch: f64, yaw: f64) -> Nominal {
+    Nominal {
+        q_nb: UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+        mag_earth_ned_gauss: Vector3::new(0.21, 0.01, 0.43),
+        ..Nominal::default()
+    }
+}
+
+/// Analyse the full error model with the sensors the options enable.
+pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> ConfiguredReport {
+    // States kept: drop the ones the configuration freezes or disables.
+    let mut keep: Vec<usize> = (0..N).collect();
+    if !o.imu.estimate_accel_bias {
+        keep.retain(|i| !(BA..BA + 3).contains(i));
+    }
+    if !o.baro.enabled {
+        keep.retain(|&i| i != BBARO);
+    }
+    if !o.mag.enabled {
+        keep.retain(|i| !(MAG_N..MAG_B + 3).contains(i));
+    }
+    let g = 9.81;
+    let gravity = Vector3::new(0.0, 0.0, g);
+    // (roll, pitch, yaw, NED acceleration) per segment.
+    let poses: Vec<(f64, f64, f64, Vector3<f64>)> = match condition {
+        Condition::AtRest => vec![(0.02, -0.01, 0.5, Vector3::zeros())],
+        Condition::InMotion => vec![
+            (0.1, -0.05, 0.3, Vector3::new(1.0, 0.0, 0.0)),
+            (-0.15, 0.1, 1.9, Vector3::new(0.0, -1.5, 0.3)),
+            (0.05, 0.2, -2.4, Vector3::new(-1.0, 1.0, -0.5)),
+            (0.2, -0.1, -0.9, Vector3::new(0.5, 0.8, 0.0)),
+        ],
+    };
+    let dt = 0.5;
+    let mut segments = Vec::new();
+    for (roll, pitch, yaw, acc_n) in poses {
+        let x = state_at(roll, pitch, yaw);
+        let r: Matrix3<f64> = x.q_nb.to_rotation_matrix().into_inner();
+        let f_n = acc_n - gravity;
+        let acc = CovAccumulator {
+            dt_s: dt,
+            r_dt: r * dt,
+            f_n_dt: f_n * dt,
+        };
+        let a = core_a(&acc);
+        let mut a_full = DMatrix::<f64>::zeros(N, N);
+        for i in 0..CORE {
+            for j in 0..CORE {
+                a_full[(i, j)] = a[(i, j)];
+            }
+        }
+        let phi_full = (a_full * dt).exp();
+        let mut h_rows: Vec<Vec<f64>> = Vec::new();
+        let mut push = |h: &dyn Fn(usize, usize) -> f64, m: usize| {
+            for r in 0..m {
+                h_rows.push((0..N).map(|c| h(r, c)).collect());
+            }
+        };
+        if o.gps.enabled {
+            let m = gps_position_measurement(&Vector3::zeros(), &Vector3::zeros(), 1.0, 1.0);
+            if o.gps.fuse_height {
+                push(&|r, c| m.h[(r, c)], 3);
+            } else {
+                push(&|r, c| m.h[(r, c)], 2);
+            }
+            let m = gps_velocity_measurement(&nalgebra::Vector2::zeros(), &Vector3::zeros(), 1.0);
+            push(&|r, c| m.h[(r, c)], 2);
+        }
+        if o.baro.enabled {
+            let m = baro_measurement(0.0, &x, 0.0, 1.0);
+            push(&|r, c| m.h[(r, c)], 1);
+        }
+        if o.mag.enabled {
+            let m = mag_3d_measurement(&Vector3::zeros(), &x, 1.0);
+            push(&|r, c| m.h[(r, c)], 3);
+        }
+        if condition == Condition::AtRest {
+            if o.zupt.enabled {
+                let m = zero_velocity_measurement(&x, 1.0);
+                push(&|r, c| m.h[(r, c)], 3);
+                let m = zero_rate_measurement(&Vector3::zeros(), &x, &Vector3::zeros(), 1.0);
+                push(&|r, c| m.h[(r, c)], 3);
+            }
+            if o.tilt.enabled {
+                let m = tilt_measurement(&Vector3::zeros(), &x, &gravity, 1.0);
+                push(&|r, c| m.h[(r, c)], 3);
+            }
+        }
+        let k = keep.len();
+        let phi = DMatrix::from_fn(k, k, |i, j| phi_full[(keep[i], keep[j])]);
+        let h = DMatrix::from_fn(h_rows.len().max(1), k, |i, j| {
+            h_rows.get(i).map(|row| row[keep[j]]).unwrap_or(0.0)
+        });
+        segments.push((phi, h));
+    }
+    let res = analyze(&segments);
+    ConfiguredReport {
+        condition,
+        analysed_states: keep.iter().map(|&i| STATE_NAMES[i]).collect(),
+        rank: res.rank,
+        unobservable: res.unobservable.iter().map(|&i| STATE_NAMES[keep[i]]).collect(),
+    }
+}
+
+/// The states unobservable in motion with the configured sensors.
+pub fn unobservable_in_motion(o: &EstimatorOptions) -> Vec<&'static str> {
+    analyze_configured(o, Condition::InMotion).unobservable
+}
+
+impl std::fmt::Display for ConfiguredReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let cond = match self.condition {
+            Condition::AtRest => "at rest",
+            Condition::InMotion => "in motion",
+        };
+        writeln!(
+            f,
+            "{cond}: rank {} of {} states",
+            self.rank,
+            self.analysed_states.len()
+        )?;
+        if self.unobservable.is_empty() {
+            writeln!(f, "  every state is observable")
+        } else {
+            writeln!(f, "  not observable: {}", self.unobservable.join(", "))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn notes_baro_inertial_example_needs_the_bias_dropped() {
+        let with = baro_inertial_example(true);
+        assert_eq!(with.rank, 3);
+        // z and b_z cannot be told apart.
+        assert_eq!(with.unobservable, vec![0, 3]);
+        let without = baro_inertial_example(false);
+        assert_eq!(without.rank, 3);
+        assert!(without.unobservable.is_empty());
+    }
+}

@@ -1,0 +1,372 @@
+//! Prediction: strapdown integration of the nominal state on every IMU sample,
+//! and propagation of the error covariance on IMU deltas accumulated over a
+//! short period (as PX4 EKF2 does), exploiting the sparsity of `F`.
+//!
+//! Continuous error dynamics (global attitude error, see `state`), with
+//! `R = R̂_nb` and `f̂ = f̃ − b̂_a` the bias-corrected specific force:
+//!
+//! ```text
+//! δθ̇  = −R δb_g − R n_g
+//! δv̇  = −[R f̂]× δθ − R δb_a − R n_a
+//! δṗ  = δv
+//! δḃ  = n_b            (every bias and magnetic state: random walks)
+//! ```
+//! (Solà 2017, eq. 281 in the global-error form; the earth-rate coupling
+//! `−[ω_ie]× δθ` is below the noise of any MEMS gyro and neglected.)
+//!
+//! Discretization over the accumulation period `T` (notes §II): first order,
+//! `F = I + A T` and `Q_d = Q_c T`, where the `R T` and `R f̂ T` products are the
+//! sums of the per-sample values (exact for first order even while the
+//! attitude turns); or exact, `F = e^{A T}` and `Q_d` by Van Loan's method on
+//! the 15 coupled states (the random-walk states are exact in both).
+
+use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
+
+use super::state::{ATT, BA, BG, CORE, Cov, N, Nominal, POS, VEL, skew};
+
+/// Continuous white-noise intensities (variances per second) per error state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcessNoise {
+    /// Q_c diagonal; attitude and velocity noise are isotropic so `R Q Rᵀ = Q`.
+    pub qc_diag: [f64; N],
+}
+
+/// How the covariance is discretized.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Discretization {
+    FirstOrder,
+    Exact,
+}
+
+/// One IMU step's inputs, already bias-corrected.
+#[derive(Debug, Clone, Copy)]
+pub struct ImuStep {
+    /// Bias-corrected angular rate of body w.r.t. inertial space, body, rad/s.
+    pub omega_ib_b: Vector3<f64>,
+    /// Bias-corrected specific force, body, m/s².
+    pub f_b: Vector3<f64>,
+    pub dt_s: f64,
+}
+
+/// Integrate the nominal state over one IMU step (the exact exponential map
+/// for attitude — the notes' warning about rotation discretization; velocity
+/// with the mid-step attitude; position by the trapezoid rule).
+///
+/// `earth_rate_n` is ω_ie in NED, `gravity_n` the normal gravity vector (down).
+/// Returns the mid-step rotation and the NED specific force, which the
+/// covariance accumulator needs.
+pub fn integrate_nominal(
+    x: &mut Nominal,
+    step: &ImuStep,
+    earth_rate_n: &Vector3<f64>,
+    gravity_n: &Vector3<f64>,
+) -> (Matrix3<f64>, Vector3<f64>) {
+    let dt = step.dt_s;
+    let dq_body = UnitQuaternion::from_scaled_axis(step.omega_ib_b * dt);
+    let half_body = UnitQuaternion::from_scaled_axis(step.omega_ib_b * (0.5 * dt));
+    let dq_nav = UnitQuaternion::from_scaled_axis(-earth_rate_n * dt);
+    let r_mid = (x.q_nb * half_body).to_rotation_matrix().into_inner();
+    x.q_nb = dq_nav * x.q_nb * dq_body;
+    // Re-normalize against round-off drift over millions of products.
+    x.q_nb = UnitQuaternion::new_normalize(x.q_nb.into_inner());
+    let f_n = r_mid * step.f_b;
+    let coriolis = -2.0 * earth_rate_n.cross(&x.vel_ned_mps);
+    let a_n = f_n + gravity_n + coriolis;
+    let v0 = x.vel_ned_mps;
+    x.vel_ned_mps += a_n * dt;
+    x.pos_ned_m += (v0 + x.vel_ned_mps) * (0.5 * dt);
+    (r_mid, f_n)
+}
+
+/// IMU quantities accumulated between two covariance propagations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CovAccumulator {
+    /// Σ Δt, s.
+    pub dt_s: f64,
+    /// Σ R Δt.
+    pub r_dt: Matrix3<f64>,
+    /// Σ R f̂ Δt (the NED delta velocity from specific force), m/s.
+    pub f_n_dt: Vector3<f64>,
+}
+
+impl Default for CovAccumulator {
+    fn default() -> Self {
+        CovAccumulator {
+            dt_s: 0.0,
+            r_dt: Matrix3::zeros(),
+            f_n_dt: Vector3::zeros(),
+        }
+    }
+}
+
+impl CovAccumulator {
+    pub fn add(&mut self, r_mid: &Matrix3<f64>, f_n: &Vector3<f64>, dt: f64) {
+        self.dt_s += dt;
+        self.r_dt += r_mid * dt;
+        self.f_n_dt += f_n * dt;
+    }
+}
+
+/// Propagate `P` over the accumulated period and clear the accumulator.
+pub fn propagate_covariance(
+    p: &mut Cov,
+    acc: &mut CovAccumulator,
+    noise: &ProcessNoise,
+    disc: Discretization,
+) {
+    if acc.dt_s <= 0.0 {
+        return;
+    }
+    match disc {
+        Discretization::FirstOrder => propagate_first_order(p, acc, noise),
+        Discretization::Exact => propagate_exact(p, acc, noise),
+    }
+    *acc = CovAccumulator::default();
+}
+
+/// `P ← F P Fᵀ + Q_c T` with `F = I + E`, computed block-wise:
+/// `F P Fᵀ = M + M Eᵀ` with `M = P + E P`, touching only the rows/columns of
+/// attitude, velocity and position (a few thousand flops instead of 2·22³).
+fn propagate_first_order(p: &mut Cov, acc: &CovAccumulator, noise: &ProcessNoise) {
+    let e_att_bg = -acc.r_dt;
+    let e_vel_att = -skew(&acc.f_n_dt);
+    let e_vel_ba = -acc.r_dt;
+    let t = acc.dt_s;
+
+    // M = P + E P (rows ATT, VEL, POS), from the original rows of P.
+    let row_att = e_att_bg * p.fixed_view::<3, N>(BG, 0);
+    let row_vel =
+        e_vel_att * p.fixed_view::<3, N>(ATT, 0) + e_vel_ba * p.fixed_view::<3, N>(BA, 0);
+    let row_pos = p.fixed_view::<3, N>(VEL, 0) * t;
+    let mut m = *p;
+    { let mut v = m.fixed_view_mut::<3, N>(ATT, 0); v += &row_att; }
+    { let mut v = m.fixed_view_mut::<3, N>(VEL, 0); v += &row_vel; }
+    { let mut v = m.fixed_view_mut::<3, N>(POS, 0); v += &row_pos; }
+
+    // P' = M + M Eᵀ (columns ATT, VEL, POS), from the original columns of M.
+    let col_att = m.fixed_view::<N, 3>(0, BG) * e_att_bg.transpose();
+    let col_vel = m.fixed_view::<N, 3>(0, ATT) * e_vel_att.transpose()
+        + m.fixed_view::<N, 3>(0, BA) * e_vel_ba.transpose();
+    let col_pos = m.fixed_view::<N, 3>(0, VEL) * t;
+    { let mut v = m.fixed_view_mut::<N, 3>(0, ATT); v += &col_att; }
+    { let mut v = m.fixed_view_mut::<N, 3>(0, VEL); v += &col_vel; }
+    { let mut v = m.fixed_view_mut::<N, 3>(0, POS); v += &col_pos; }
+
+    for i in 0..N {
+        m[(i, i)] += noise.qc_diag[i] * t;
+    }
+    *p = m;
+}
+
+/// The continuous `A` of the 15 coupled states, from period averages.
+pub fn core_a(acc: &CovAccumulator) -> SMatrix<f64, CORE, CORE> {
+    let t = acc.dt_s;
+    let r = acc.r_dt / t;
+    let f_n = acc.f_n_dt / t;
+    let mut a = SMatrix::<f64, CORE, CORE>::zeros();
+    a.fixed_view_mut::<3, 3>(ATT, BG).copy_from(&(-r));
+    a.fixed_view_mut::<3, 3>(VEL, ATT).copy_from(&(-skew(&f_n)));
+    a.fixed_view_mut::<3, 3>(VEL, BA).copy_from(&(-r));
+    a.fixed_view_mut::<3, 3>(POS, VEL)
+        .copy_from(&Matrix3::identity());
+    a
+}
+
+/// Van Loan (1978): with `M = [[−A, Q_c], [0, Aᵀ]] T`, `e^M = [[·, F⁻¹Q_d], [0, Fᵀ]]`,
+/// so `F = (e^M)₂₂ᵀ` and `Q_d = F (e^M)₁₂`.
+pub fn van_loan(
+    a: &SMatrix<f64, CORE, CORE>,
+    qc: &SMatrix<f64, CORE, CORE>,
+    t: f64,
+) -> (SMatrix<f64, CORE, CORE>, SMatrix<f64, CORE, CORE>) {
+    let mut m = SMatrix::<f64, { 2 * CORE }, { 2 * CORE }>::zeros();
+    m.fixed_view_mut::<CORE, CORE>(0, 0).copy_from(&(-a * t));
+    m.fixed_view_mut::<CORE, CORE>(0, CORE).copy_from(&(qc * t));
+    m.fixed_view_mut::<CORE, CORE>(CORE, CORE)
+        .copy_from(&(a.transpose() * t));
+    let em = m.exp();
+    let f = em.fixed_view::<CORE, CORE>(CORE, CORE).transpose();
+    let qd = f * em.fixed_view::<CORE, CORE>(0, CORE);
+    (f, 0.5 * (qd + qd.transpose()))
+}
+
+fn propagate_exact(p: &mut Cov, acc: &CovAccumulator, noise: &ProcessNoise) {
+    let t = acc.dt_s;
+    let a = core_a(acc);
+    let mut qc = SMatrix::<f64, CORE, CORE>::zeros();
+    for i in 0..CORE {
+        qc[(i, i)] = noise.qc_diag[i];
+    }
+    let (f, qd) = van_loan(&a, &qc, t);
+    // Only the core block has dynamics: P_cc ← F P_cc Fᵀ + Q_d, P_co ← F P_co.
+    let pcc = p.fixed_view::<CORE, CORE>(0, 0) * 1.0;
+    let pco = p.fixed_view::<CORE, { N - CORE }>(0, CORE) * 1.0;
+    let new_cc = f * pcc * f.transpose() + qd;
+    let new_co = f * pco;
+    p.fixed_view_mut::<CORE, CORE>(0, 0).copy_from(&new_cc);
+    p.fixed_view_mut::<CORE, { N - CORE }>(0, CORE)
+        .copy_from(&new_co);
+    p.fixed_view_mut::<{ N - CORE }, CORE>(CORE, 0)
+        .copy_from(&new_co.transpose());
+    for i in CORE..N {
+        p[(i, i)] += noise.qc_diag[i] * t;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn test_p() -> Cov {
+        // A dense SPD matrix with varied scales.
+        let mut l = Cov::zeros();
+        for i in 0..N {
+            for j in 0..=i {
+                l[(i, j)] = ((i * 7 + j * 3) % 11) as f64 * 0.01 + if i == j { 0.5 } else { 0.0 };
+            }
+        }
+        l * l.transpose()
+    }
+
+    fn test_acc(t: f64) -> CovAccumulator {
+        let r = UnitQuaternion::from_euler_angles(0.2, -0.1, 1.3)
+            .to_rotation_matrix()
+            .into_inner();
+        let mut acc = CovAccumulator::default();
+        acc.add(&r, &Vector3::new(0.8, -0.5, -9.81), t);
+        acc
+    }
+
+    fn test_noise() -> ProcessNoise {
+        let mut q = [0.0; N];
+        for (i, v) in q.iter_mut().enumerate() {
+            *v = 1e-4 * (1.0 + i as f64);
+        }
+        ProcessNoise { qc_diag: q }
+    }
+
+    #[test]
+    fn structured_first_order_equals_dense_f_p_ft() {
+        let p0 = test_p();
+        let acc = test_acc(0.01);
+        let noise = test_noise();
+        let mut f = Cov::identity();
+        let a = core_a(&acc);
+        for i in 0..CORE {
+            for j in 0..CORE {
+                f[(i, j)] += a[(i, j)] * acc.dt_s;
+            }
+        }
+        let mut dense = f * p0 * f.transpose();
+        for i in 0..N {
+            dense[(i, i)] += noise.qc_diag[i] * acc.dt_s;
+        }
+        let mut p = p0;
+        propagate_first_order(&mut p, &acc, &noise);
+        assert!((p - dense).abs().max() < 1e-12, "{}", (p - dense).abs().max());
+    }
+
+    /// The two discretizations agree to O(Δt²): halving Δt quarters the gap;
+    /// and at large Δt they differ by the second-order terms (e.g. the
+    /// position–attitude coupling ½ [f]× Δt² that first order lacks).
+    #[test]
+    fn exact_and_first_order_agree_as_dt_shrinks_and_differ_at_large_dt() {
+        let noise = test_noise();
+        let p0 = test_p();
+        let gap = |t: f64| {
+            let acc = test_acc(t);
+            let mut p1 = p0;
+            propagate_first_order(&mut p1, &acc, &noise);
+            let mut p2 = p0;
+            propagate_exact(&mut p2, &acc, &noise);
+            (p1 - p2).abs().max()
+        };
+        let g1 = gap(0.02);
+        let g2 = gap(0.01);
+        let g3 = gap(0.005);
+        assert!((g1 / g2 - 4.0).abs() < 0.4, "ratio {}", g1 / g2);
+        assert!((g2 / g3 - 4.0).abs() < 0.4, "ratio {}", g2 / g3);
+        // At Δt = 1 s the second-order terms are large.
+        assert!(gap(1.0) > 0.1);
+        // The exact F has the second-order block F_pθ = −½[f_n]× T².
+        let acc = test_acc(0.5);
+        let a = core_a(&acc);
+        let (f, _) = van_loan(&a, &SMatrix::zeros(), 0.5);
+        let expected = -skew(&(acc.f_n_dt / 0.5)) * (0.5 * 0.25);
+        let got = f.fixed_view::<3, 3>(POS, ATT);
+        assert!((got - expected).abs().max() < 1e-9);
+    }
+
+    #[test]
+    fn van_loan_matches_closed_form_for_a_random_walk_integrator() {
+        // ẋ = v, v̇ = w: Q_d = q [[T³/3, T²/2], [T²/2, T]] (the notes' exact Q_d).
+        let t = 0.7;
+        let q = 0.3;
+        let mut a = SMatrix::<f64, CORE, CORE>::zeros();
+        a[(POS, VEL)] = 1.0;
+        let mut qc = SMatrix::<f64, CORE, CORE>::zeros();
+        qc[(VEL, VEL)] = q;
+        let (f, qd) = van_loan(&a, &qc, t);
+        assert!((f[(POS, VEL)] - t).abs() < 1e-12);
+        assert!((qd[(POS, POS)] - q * t.powi(3) / 3.0).abs() < 1e-12);
+        assert!((qd[(POS, VEL)] - q * t * t / 2.0).abs() < 1e-12);
+        assert!((qd[(VEL, VEL)] - q * t).abs() < 1e-12);
+    }
+
+    /// Closed-form coning: ω(t) = Ω·[cos(νt)·a, sin(νt)·a, c]-type motion is
+    /// awkward to integrate in closed form; use its generator instead: the
+    /// attitude `q(t) = Exp(u_z νt) ⊗ Exp(u_x β)` (a body axis tilted by β
+    /// precessing about z at rate ν) has body rate
+    /// `ω_b(t) = ν · Exp(u_x β)⁻¹ (0,0,1) = ν (0, sin β, cos β)`.
+    #[test]
+    fn quaternion_integration_matches_closed_form_coning() {
+        let beta: f64 = 0.3;
+        let nu = 2.0 * PI * 1.5; // 1.5 Hz precession
+        let q0 = UnitQuaternion::from_scaled_axis(Vector3::new(beta, 0.0, 0.0));
+        let omega_b = Vector3::new(0.0, beta.sin(), beta.cos()) * nu;
+        let mut x = Nominal {
+            q_nb: q0,
+            ..Nominal::default()
+        };
+        let dt = 0.005;
+        let steps = 2000; // 10 s
+        for _ in 0..steps {
+            let step = ImuStep {
+                omega_ib_b: omega_b,
+                f_b: Vector3::zeros(),
+                dt_s: dt,
+            };
+            integrate_nominal(&mut x, &step, &Vector3::zeros(), &Vector3::zeros());
+        }
+        let t = dt * steps as f64;
+        let truth = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.0, nu * t)) * q0;
+        let err = (truth.inverse() * x.q_nb).angle();
+        assert!(err < 1e-9, "coning error {err} rad");
+        // First-order Euler on the quaternion, for contrast, drifts visibly.
+        let mut q = q0.into_inner();
+        for _ in 0..steps {
+            let w = nalgebra::Quaternion::new(0.0, omega_b.x, omega_b.y, omega_b.z);
+            q += q * w * (0.5 * dt);
+            q = q.normalize();
+        }
+        let euler_err = (truth.inverse() * UnitQuaternion::new_normalize(q)).angle();
+        assert!(euler_err > 100.0 * err.max(1e-12), "euler {euler_err}");
+    }
+
+    #[test]
+    fn at_rest_level_nominal_stays_put() {
+        let g = 9.80665;
+        let mut x = Nominal::default();
+        for _ in 0..1000 {
+            let step = ImuStep {
+                omega_ib_b: Vector3::zeros(),
+                f_b: Vector3::new(0.0, 0.0, -g),
+                dt_s: 0.005,
+            };
+            integrate_nominal(&mut x, &step, &Vector3::zeros(), &Vector3::new(0.0, 0.0, g));
+        }
+        assert!(x.vel_ned_mps.norm() < 1e-12);
+        assert!(x.pos_ned_m.norm() < 1e-12);
+    }
+}

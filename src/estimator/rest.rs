@@ -1,0 +1,193 @@
+//! Rest detection from the IMU alone: statistics of the gyro and accelerometer
+//! over a sliding window (running sums over a fixed ring buffer: O(1) per
+//! sample, no allocation after construction). The window means also serve
+//! coarse alignment, the zero-angular-rate update and the tilt update.
+
+use nalgebra::Vector3;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Entry {
+    time_us: u64,
+    gyro: Vector3<f64>,
+    accel: Vector3<f64>,
+}
+
+/// Thresholds of the rest test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestThresholds {
+    pub window_s: f64,
+    pub gyro_max_radps: f64,
+    pub gyro_std_max_radps: f64,
+    pub accel_std_max_mps2: f64,
+    pub accel_norm_tolerance_mps2: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct RestDetector {
+    th: RestThresholds,
+    buf: Box<[Entry]>,
+    head: usize,
+    len: usize,
+    sum_g: Vector3<f64>,
+    sum_g2: Vector3<f64>,
+    sum_a: Vector3<f64>,
+    sum_a2: Vector3<f64>,
+    pushes_since_recompute: usize,
+}
+
+/// Window statistics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowStats {
+    pub n: usize,
+    pub span_s: f64,
+    pub mean_gyro: Vector3<f64>,
+    pub mean_accel: Vector3<f64>,
+    /// √(Σ per-axis variance).
+    pub gyro_std: f64,
+    pub accel_std: f64,
+}
+
+impl RestDetector {
+    pub fn new(th: RestThresholds, capacity: usize) -> RestDetector {
+        let e = Entry {
+            time_us: 0,
+            gyro: Vector3::zeros(),
+            accel: Vector3::zeros(),
+        };
+        RestDetector {
+            th,
+            buf: vec![e; capacity.max(8)].into_boxed_slice(),
+            head: 0,
+            len: 0,
+            sum_g: Vector3::zeros(),
+            sum_g2: Vector3::zeros(),
+            sum_a: Vector3::zeros(),
+            sum_a2: Vector3::zeros(),
+            pushes_since_recompute: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.head = 0;
+        self.len = 0;
+        self.recompute();
+    }
+
+    fn at(&self, i: usize) -> &Entry {
+        &self.buf[(self.head + i) % self.buf.len()]
+    }
+
+    fn pop_front(&mut self) {
+        let e = *self.at(0);
+        self.sum_g -= e.gyro;
+        self.sum_g2 -= e.gyro.component_mul(&e.gyro);
+        self.sum_a -= e.accel;
+        self.sum_a2 -= e.accel.component_mul(&e.accel);
+        self.head = (self.head + 1) % self.buf.len();
+        self.len -= 1;
+    }
+
+    fn recompute(&mut self) {
+        self.sum_g = Vector3::zeros();
+        self.sum_g2 = Vector3::zeros();
+        self.sum_a = Vector3::zeros();
+        self.sum_a2 = Vector3::zeros();
+        for i in 0..self.len {
+            let e = *self.at(i);
+            self.sum_g += e.gyro;
+            self.sum_g2 += e.gyro.component_mul(&e.gyro);
+            self.sum_a += e.accel;
+            self.sum_a2 += e.accel.component_mul(&e.accel);
+        }
+        self.pushes_since_recompute = 0;
+    }
+
+    pub fn push(&mut self, time_us: u64, gyro: Vector3<f64>, accel: Vector3<f64>) {
+        let window_us = (self.th.window_s * 1e6) as u64;
+        while self.len > 0 && self.at(0).time_us + window_us < time_us {
+            self.pop_front();
+        }
+        if self.len == self.buf.len() {
+            self.pop_front();
+        }
+        let idx = (self.head + self.len) % self.buf.len();
+        self.buf[idx] = Entry {
+            time_us,
+            gyro,
+            accel,
+        };
+        self.len += 1;
+        self.sum_g += gyro;
+        self.sum_g2 += gyro.component_mul(&gyro);
+        self.sum_a += accel;
+        self.sum_a2 += accel.component_mul(&accel);
+        self.pushes_since_recompute += 1;
+        // Bound the round-off of the running sums.
+        if self.pushes_since_recompute >= 100_000 {
+            self.recompute();
+        }
+    }
+
+    pub fn stats(&self) -> Option<WindowStats> {
+        if self.len < 4 {
+            return None;
+        }
+        let n = self.len as f64;
+        let mg = self.sum_g / n;
+        let ma = self.sum_a / n;
+        let var = |s2: &Vector3<f64>, m: &Vector3<f64>| -> f64 {
+            ((s2 / n) - m.component_mul(m)).iter().map(|v| v.max(0.0)).sum::<f64>()
+        };
+        Some(WindowStats {
+            n: self.len,
+            span_s: (self.at(self.len - 1).time_us - self.at(0).time_us) as f64 * 1e-6,
+            mean_gyro: mg,
+            mean_accel: ma,
+            gyro_std: var(&self.sum_g2, &mg).sqrt(),
+            accel_std: var(&self.sum_a2, &ma).sqrt(),
+        })
+    }
+
+    /// At rest over a (nearly) full window, given the local gravity magnitude.
+    pub fn at_rest(&self, gravity_mps2: f64) -> bool {
+        let Some(s) = self.stats() else { return false };
+        s.span_s >= 0.8 * self.th.window_s
+            && s.mean_gyro.norm() < self.th.gyro_max_radps
+            && s.gyro_std < self.th.gyro_std_max_radps
+            && s.accel_std < self.th.accel_std_max_mps2
+            && (s.mean_accel.norm() - gravity_mps2).abs() < self.th.accel_norm_tolerance_mps2
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn th() -> RestThresholds {
+        RestThresholds {
+            window_s: 0.5,
+            gyro_max_radps: 0.05,
+            gyro_std_max_radps: 0.01,
+            accel_std_max_mps2: 0.1,
+            accel_norm_tolerance_mps2: 0.5,
+        }
+    }
+
+    #[test]
+    fn still_is_rest_and_shaking_is_not() {
+        let mut d = RestDetector::new(th(), 512);
+        for i in 0..200u64 {
+            let wobble = if i % 2 == 0 { 1e-3 } else { -1e-3 };
+            d.push(i * 5000, Vector3::new(0.01, wobble, 0.0), Vector3::new(0.0, 0.0, -9.81));
+        }
+        assert!(d.at_rest(9.81));
+        for i in 200..400u64 {
+            let shake = if i % 2 == 0 { 1.0 } else { -1.0 };
+            d.push(i * 5000, Vector3::zeros(), Vector3::new(shake, 0.0, -9.81));
+        }
+        assert!(!d.at_rest(9.81));
+        let s = d.stats().unwrap();
+        assert!((s.accel_std - 1.0).abs() < 1e-3);
+        assert!(s.span_s <= 0.5 + 1e-9);
+    }
+}

@@ -1,0 +1,132 @@
+//! The filter's state: the nominal (full) state and the layout of the error
+//! state whose covariance the Kalman filter carries.
+//!
+//! Error-state convention (multiplicative, Hamilton quaternions, as Solà,
+//! "Quaternion kinematics for the error-state Kalman filter", 2017, §7 with a
+//! *global* attitude error): the true attitude is `q_nb = Exp(δθ) ⊗ q̂_nb`,
+//! i.e. `R_nb = (I + [δθ]×) R̂_nb`, with `δθ` expressed in NED. A yaw error is
+//! then just `δθ_d`, whatever the tilt. The other states are additive.
+
+use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
+
+/// Error-state dimension.
+pub const N: usize = 22;
+/// Attitude error δθ, NED, rad.
+pub const ATT: usize = 0;
+/// Velocity error, NED, m/s.
+pub const VEL: usize = 3;
+/// Position error, NED, m.
+pub const POS: usize = 6;
+/// Gyro bias error, body FRD, rad/s.
+pub const BG: usize = 9;
+/// Accelerometer bias error, body FRD, m/s².
+pub const BA: usize = 12;
+/// Barometer bias error, m (baro altitude minus true altitude).
+pub const BBARO: usize = 15;
+/// Earth magnetic field error, NED, gauss.
+pub const MAG_N: usize = 16;
+/// Magnetometer body (hard-iron) bias error, body FRD, gauss.
+pub const MAG_B: usize = 19;
+
+/// The core (inertial) states whose dynamics couple; the others are random walks.
+pub const CORE: usize = 15;
+
+pub type Cov = SMatrix<f64, N, N>;
+pub type ErrVec = SVector<f64, N>;
+
+/// Names of the error states, for logs and the observability report.
+pub const STATE_NAMES: [&str; N] = [
+    "att_n", "att_e", "att_d", "vel_n", "vel_e", "vel_d", "pos_n", "pos_e", "pos_d", "gyro_bias_x",
+    "gyro_bias_y", "gyro_bias_z", "accel_bias_x", "accel_bias_y", "accel_bias_z", "baro_bias",
+    "mag_earth_n", "mag_earth_e", "mag_earth_d", "mag_bias_x", "mag_bias_y", "mag_bias_z",
+];
+
+/// The nominal state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nominal {
+    /// Attitude, body FRD → NED.
+    pub q_nb: UnitQuaternion<f64>,
+    /// Velocity, NED, m/s.
+    pub vel_ned_mps: Vector3<f64>,
+    /// Position, NED m from the local origin.
+    pub pos_ned_m: Vector3<f64>,
+    /// Gyro bias, body FRD, rad/s.
+    pub gyro_bias_radps: Vector3<f64>,
+    /// Accelerometer bias, body FRD, m/s².
+    pub accel_bias_mps2: Vector3<f64>,
+    /// Barometer bias, m.
+    pub baro_bias_m: f64,
+    /// Earth magnetic field, NED, gauss.
+    pub mag_earth_ned_gauss: Vector3<f64>,
+    /// Magnetometer hard-iron bias, body FRD, gauss.
+    pub mag_bias_body_gauss: Vector3<f64>,
+}
+
+impl Default for Nominal {
+    fn default() -> Self {
+        Nominal {
+            q_nb: UnitQuaternion::identity(),
+            vel_ned_mps: Vector3::zeros(),
+            pos_ned_m: Vector3::zeros(),
+            gyro_bias_radps: Vector3::zeros(),
+            accel_bias_mps2: Vector3::zeros(),
+            baro_bias_m: 0.0,
+            mag_earth_ned_gauss: Vector3::zeros(),
+            mag_bias_body_gauss: Vector3::zeros(),
+        }
+    }
+}
+
+impl Nominal {
+    /// Inject an error-state correction (Solà eq. 282, global-error form).
+    pub fn inject(&mut self, dx: &ErrVec) {
+        let dtheta = dx.fixed_rows::<3>(ATT).into_owned();
+        self.q_nb = UnitQuaternion::from_scaled_axis(dtheta) * self.q_nb;
+        self.vel_ned_mps += dx.fixed_rows::<3>(VEL);
+        self.pos_ned_m += dx.fixed_rows::<3>(POS);
+        self.gyro_bias_radps += dx.fixed_rows::<3>(BG);
+        self.accel_bias_mps2 += dx.fixed_rows::<3>(BA);
+        self.baro_bias_m += dx[BBARO];
+        self.mag_earth_ned_gauss += dx.fixed_rows::<3>(MAG_N);
+        self.mag_bias_body_gauss += dx.fixed_rows::<3>(MAG_B);
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.q_nb.coords.iter().all(|v| v.is_finite())
+            && self.vel_ned_mps.iter().all(|v| v.is_finite())
+            && self.pos_ned_m.iter().all(|v| v.is_finite())
+            && self.gyro_bias_radps.iter().all(|v| v.is_finite())
+            && self.accel_bias_mps2.iter().all(|v| v.is_finite())
+            && self.baro_bias_m.is_finite()
+            && self.mag_earth_ned_gauss.iter().all(|v| v.is_finite())
+            && self.mag_bias_body_gauss.iter().all(|v| v.is_finite())
+    }
+}
+
+/// Which error states are estimated; the others are *frozen*: kept in the
+/// covariance (their uncertainty still counts in every update) but their
+/// Kalman gain rows are zeroed (a Schmidt "consider" update, valid because the
+/// covariance update is in Joseph form, which holds for any gain).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateMask(pub [bool; N]);
+
+impl StateMask {
+    pub fn all() -> StateMask {
+        StateMask([true; N])
+    }
+
+    pub fn set_block(&mut self, start: usize, len: usize, on: bool) {
+        for i in start..start + len {
+            self.0[i] = on;
+        }
+    }
+
+    pub fn is_on(&self, i: usize) -> bool {
+        self.0[i]
+    }
+}
+
+/// `[v]×`, the skew-symmetric cross-product matrix.
+pub fn skew(v: &Vector3<f64>) -> nalgebra::Matrix3<f64> {
+    nalgebra::Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}

@@ -1,0 +1,292 @@
+//! The one measurement-update routine every aiding source goes through:
+//! innovation covariance, chi-square gate on the normalized innovation,
+//! Kalman gain (zeroed for frozen states), Joseph-form covariance update
+//! (valid for any gain, so freezing states stays consistent), symmetrization
+//! and variance floors. Each source fills the same [`AidStatus`].
+
+use nalgebra::{SMatrix, SVector};
+
+use super::state::{Cov, ErrVec, N, StateMask};
+
+/// A linearized measurement of dimension `M`.
+#[derive(Debug, Clone, Copy)]
+pub struct Measurement<const M: usize> {
+    /// Innovation `z − h(x̂)`.
+    pub innovation: SVector<f64, M>,
+    /// Jacobian of `h` with respect to the error state.
+    pub h: SMatrix<f64, M, N>,
+    /// Measurement noise covariance.
+    pub r: SMatrix<f64, M, M>,
+}
+
+/// What happened to one measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    Fused,
+    /// Failed the innovation gate.
+    Rejected,
+    /// Numerically unusable (singular or non-finite innovation covariance).
+    Invalid,
+}
+
+/// Per-source status, the same record for every aiding source (PX4 EKF2's
+/// `estimator_aid_source` idea): what tuning and logs read.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AidStatus {
+    pub name: &'static str,
+    /// Last innovation and its variance (up to 3 components).
+    pub innovation: [f64; 3],
+    pub innovation_var: [f64; 3],
+    /// Normalized innovation squared over the gate threshold (> 1: rejected).
+    pub test_ratio: f64,
+    pub fused: u64,
+    pub rejected: u64,
+    pub invalid: u64,
+    /// Boot time of the last fused / rejected measurement, µs.
+    pub last_fused_us: Option<u64>,
+    pub last_rejected_us: Option<u64>,
+    /// Start of the current run of consecutive rejections, µs.
+    pub rejecting_since_us: Option<u64>,
+}
+
+impl AidStatus {
+    pub fn new(name: &'static str) -> AidStatus {
+        AidStatus {
+            name,
+            ..AidStatus::default()
+        }
+    }
+
+    pub fn record(&mut self, outcome: Outcome, time_us: u64) {
+        match outcome {
+            Outcome::Fused => {
+                self.fused += 1;
+                self.last_fused_us = Some(time_us);
+                self.rejecting_since_us = None;
+            }
+            Outcome::Rejected => {
+                self.rejected += 1;
+                self.last_rejected_us = Some(time_us);
+                self.rejecting_since_us.get_or_insert(time_us);
+            }
+            Outcome::Invalid => self.invalid += 1,
+        }
+    }
+
+    /// Seconds since the last fused measurement (∞ if never).
+    pub fn since_fused_s(&self, now_us: u64) -> f64 {
+        match self.last_fused_us {
+            Some(t) => now_us.saturating_sub(t) as f64 * 1e-6,
+            None => f64::INFINITY,
+        }
+    }
+}
+
+/// Gate thresholds on the normalized innovation squared `yᵀS⁻¹y`, for 1–3
+/// dimensions, at the tail probability of a 1-D `gate_sigma` gate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gate {
+    pub threshold: [f64; 3],
+}
+
+impl Gate {
+    pub fn from_sigma(gate_sigma: f64) -> Gate {
+        let alpha = erfc(gate_sigma / std::f64::consts::SQRT_2);
+        Gate {
+            threshold: [
+                gate_sigma * gate_sigma,
+                chi2_quantile_upper(2, alpha),
+                chi2_quantile_upper(3, alpha),
+            ],
+        }
+    }
+
+    pub fn for_dim(&self, m: usize) -> f64 {
+        self.threshold[m.clamp(1, 3) - 1]
+    }
+}
+
+/// Fuse one measurement into `(P, dx)`: on success `P` is updated and the
+/// returned correction must be injected into the nominal state.
+pub fn fuse<const M: usize>(
+    p: &mut Cov,
+    meas: &Measurement<M>,
+    gate: &Gate,
+    mask: &StateMask,
+    floors: &[f64; N],
+    status: &mut AidStatus,
+    time_us: u64,
+) -> (Outcome, ErrVec) {
+    let ph_t = *p * meas.h.transpose(); // N×M
+    let s = meas.h * ph_t + meas.r;
+    for i in 0..M.min(3) {
+        status.innovation[i] = meas.innovation[i];
+        status.innovation_var[i] = s[(i, i)];
+    }
+    let zero = ErrVec::zeros();
+    let Some(s_inv) = s.try_inverse() else {
+        status.record(Outcome::Invalid, time_us);
+        return (Outcome::Invalid, zero);
+    };
+    let nis = (meas.innovation.transpose() * s_inv * meas.innovation)[(0, 0)];
+    if !nis.is_finite() || nis < 0.0 {
+        status.record(Outcome::Invalid, time_us);
+        return (Outcome::Invalid, zero);
+    }
+    status.test_ratio = nis / gate.for_dim(M);
+    if status.test_ratio > 1.0 {
+        status.record(Outcome::Rejected, time_us);
+        return (Outcome::Rejected, zero);
+    }
+    let mut k = ph_t * s_inv; // N×M
+    for i in 0..N {
+        if !mask.is_on(i) {
+            k.row_mut(i).fill(0.0);
+        }
+    }
+    let dx = k * meas.innovation;
+    // Joseph form, P⁺ = (I−KH) P (I−KH)ᵀ + K R Kᵀ, in O(N²M):
+    // A = P − K(HP); P⁺ = A − (A Hᵀ) Kᵀ + K R Kᵀ.
+    let hp = ph_t.transpose();
+    let a = *p - k * hp;
+    let a_ht = a * meas.h.transpose();
+    let mut new_p = a - a_ht * k.transpose() + k * meas.r * k.transpose();
+    symmetrize_and_floor(&mut new_p, floors);
+    if !new_p.iter().all(|v| v.is_finite()) || !dx.iter().all(|v| v.is_finite()) {
+        status.record(Outcome::Invalid, time_us);
+        return (Outcome::Invalid, zero);
+    }
+    *p = new_p;
+    status.record(Outcome::Fused, time_us);
+    (Outcome::Fused, dx)
+}
+
+/// `P ← (P + Pᵀ)/2`, then raise any variance below its floor (and keep the
+/// correlations bounded by |ρ| ≤ 1 for the raised states).
+pub fn symmetrize_and_floor(p: &mut Cov, floors: &[f64; N]) {
+    for i in 0..N {
+        for j in (i + 1)..N {
+            let v = 0.5 * (p[(i, j)] + p[(j, i)]);
+            p[(i, j)] = v;
+            p[(j, i)] = v;
+        }
+    }
+    for (i, floor) in floors.iter().enumerate() {
+        if p[(i, i)] < *floor {
+            p[(i, i)] = *floor;
+        }
+    }
+}
+
+/// Complementary error function (W. J. Cody's rational approximation via
+/// Numerical Recipes' `erfcc`, fractional error < 1.2e-7 everywhere).
+pub fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t * (-z * z - 1.265_512_23
+        + t * (1.000_023_68
+            + t * (0.374_091_96
+                + t * (0.096_784_18
+                    + t * (-0.186_288_06
+                        + t * (0.278_868_07
+                            + t * (-1.135_203_98
+                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+        .exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+/// Upper tail of the chi-square distribution, `P(X > x)`, for 1–3 dof.
+pub fn chi2_upper_tail(dof: usize, x: f64) -> f64 {
+    let x = x.max(0.0);
+    match dof {
+        1 => erfc((x / 2.0).sqrt()),
+        2 => (-x / 2.0).exp(),
+        _ => {
+            erfc((x / 2.0).sqrt())
+                + (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp()
+        }
+    }
+}
+
+/// `x` such that `P(X > x) = alpha` for a chi-square with 1–3 dof (bisection).
+pub fn chi2_quantile_upper(dof: usize, alpha: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1000.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if chi2_upper_tail(dof, mid) > alpha {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chi_square_quantiles_match_tables() {
+        // 99 % quantiles: 6.635 (1 dof), 9.210 (2), 11.345 (3).
+        assert!((chi2_quantile_upper(1, 0.01) - 6.635).abs() < 2e-3);
+        assert!((chi2_quantile_upper(2, 0.01) - 9.210).abs() < 2e-3);
+        assert!((chi2_quantile_upper(3, 0.01) - 11.345).abs() < 2e-3);
+        let g = Gate::from_sigma(3.0);
+        assert!((g.threshold[0] - 9.0).abs() < 1e-12);
+        assert!((chi2_quantile_upper(1, erfc(3.0 / std::f64::consts::SQRT_2)) - 9.0).abs() < 1e-3);
+    }
+
+    fn scalar_meas(i: usize, y: f64, r: f64) -> Measurement<1> {
+        let mut h = SMatrix::<f64, 1, N>::zeros();
+        h[(0, i)] = 1.0;
+        Measurement {
+            innovation: SVector::<f64, 1>::new(y),
+            h,
+            r: SMatrix::<f64, 1, 1>::new(r),
+        }
+    }
+
+    #[test]
+    fn scalar_update_matches_textbook_and_gate_rejects_outliers() {
+        let mut p = Cov::identity() * 4.0;
+        let mut st = AidStatus::new("t");
+        let gate = Gate::from_sigma(5.0);
+        let (o, dx) = fuse(&mut p, &scalar_meas(3, 1.0, 1.0), &gate, &StateMask::all(), &[0.0; N], &mut st, 1);
+        assert_eq!(o, Outcome::Fused);
+        // K = 4/5, dx = 0.8, P = 4 − 16/5 = 0.8.
+        assert!((dx[3] - 0.8).abs() < 1e-12);
+        assert!((p[(3, 3)] - 0.8).abs() < 1e-12);
+        assert!((p[(0, 0)] - 4.0).abs() < 1e-12);
+        let (o, _) = fuse(&mut p, &scalar_meas(3, 100.0, 1.0), &gate, &StateMask::all(), &[0.0; N], &mut st, 2);
+        assert_eq!(o, Outcome::Rejected);
+        assert_eq!(st.rejected, 1);
+        assert_eq!(st.rejecting_since_us, Some(2));
+    }
+
+    #[test]
+    fn frozen_state_is_not_corrected_but_its_uncertainty_counts() {
+        let mut p = Cov::identity();
+        p[(0, 1)] = 0.5;
+        p[(1, 0)] = 0.5;
+        let mut mask = StateMask::all();
+        mask.0[1] = false;
+        let mut h = SMatrix::<f64, 1, N>::zeros();
+        h[(0, 0)] = 1.0;
+        h[(0, 1)] = 1.0; // measures x0 + x1, like baro altitude + baro bias
+        let m = Measurement {
+            innovation: SVector::<f64, 1>::new(1.0),
+            h,
+            r: SMatrix::<f64, 1, 1>::new(1.0),
+        };
+        let mut st = AidStatus::new("t");
+        let (o, dx) = fuse(&mut p, &m, &Gate::from_sigma(5.0), &mask, &[0.0; N], &mut st, 0);
+        assert_eq!(o, Outcome::Fused);
+        assert_eq!(dx[1], 0.0);
+        assert!(dx[0] > 0.0);
+        assert!((p[(1, 1)] - 1.0).abs() < 1e-12, "frozen variance unchanged");
+        // Symmetric and positive definite.
+        assert!((p - p.transpose()).abs().max() < 1e-15);
+        assert!(p.cholesky().is_some());
+    }
+}
