@@ -181,6 +181,10 @@ impl Config {
         v.float("gps.default_h_acc_m", g.default_h_acc_m, 0.01, 100.0)?;
         v.float("gps.default_v_acc_m", g.default_v_acc_m, 0.01, 100.0)?;
         v.float("gps.default_vel_acc_mps", g.default_vel_acc_mps, 0.01, 10.0)?;
+        v.float("gps.correlated_error_std_m", g.correlated_error_std_m, 0.001, 100.0)?;
+        v.float("gps.correlated_error_std_v_m", g.correlated_error_std_v_m, 0.001, 100.0)?;
+        v.float("gps.correlated_error_time_s", g.correlated_error_time_s, 0.1, 10_000.0)?;
+        v.float("gps.white_noise_fraction", g.white_noise_fraction, 0.01, 1.0)?;
         v.float("gps.min_pos_std_m", g.min_pos_std_m, 0.001, 100.0)?;
         v.float("gps.min_vel_std_mps", g.min_vel_std_mps, 0.001, 10.0)?;
         v.float("gps.gate_sigma", g.gate_sigma, 1.0, 100.0)?;

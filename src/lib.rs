@@ -8,4 +8,5 @@
 
 pub mod config;
 pub mod estimator;
+pub mod output;
 pub mod sample;

@@ -53,7 +53,8 @@ use self::magfield::{EarthField, parse_date, wmm_field};
 use self::predict::{Discretization, ProcessNoise};
 use self::rest::{RestDetector, RestThresholds};
 use self::state::{
-    ATT, BA, BBARO, BG, CORE, Cov, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask, VEL,
+    ATT, BA, BBARO, BG, CORE, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask,
+    VEL,
 };
 use self::update::AidStatus;
 use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
@@ -509,6 +510,8 @@ impl Estimator {
         set(BBARO, 1, o.baro.initial_bias_std_m);
         set(MAG_N, 3, o.mag.initial_earth_field_std_gauss);
         set(MAG_B, 3, o.mag.initial_bias_std_gauss);
+        set(GPS_ERR, 2, o.gps.correlated_error_std_m);
+        set(GPS_ERR + 2, 1, o.gps.correlated_error_std_v_m);
         self.core.p = p;
         self.core.clear_accumulator();
     }
@@ -532,6 +535,11 @@ impl Estimator {
         let (sh, sv, _) = self.gps.sigmas(g);
         self.core.reset_block(POS, 2, sh * sh);
         self.core.reset_block(POS + 2, 1, sv * sv);
+        self.core.x.gps_err_ned_m = Vector3::zeros();
+        self.core
+            .reset_block(GPS_ERR, 2, self.opts.gps.correlated_error_std_m.powi(2));
+        self.core
+            .reset_block(GPS_ERR + 2, 1, self.opts.gps.correlated_error_std_v_m.powi(2));
         self.core.frame = Some(LocalFrame::new(fix));
         self.core.alt_ref_m = Some(fix.alt_m);
         self.core.x.baro_bias_m = match self.last_baro_alt_m {
@@ -669,6 +677,9 @@ fn configured_mask(o: &EstimatorOptions) -> StateMask {
     if !o.mag.enabled {
         m.set_block(MAG_N, 6, false);
     }
+    if !o.gps.enabled || o.gps.correlated_error_consider {
+        m.set_block(GPS_ERR, 3, false);
+    }
     m
 }
 
@@ -702,7 +713,12 @@ pub fn process_noise(o: &EstimatorOptions) -> ProcessNoise {
     set(BBARO, 1, o.baro.bias_random_walk.powi(2));
     set(MAG_N, 3, o.mag.earth_field_random_walk.powi(2));
     set(MAG_B, 3, o.mag.bias_random_walk.powi(2));
-    ProcessNoise { qc_diag: q }
+    set(GPS_ERR, 2, o.gps.correlated_error_std_m.powi(2));
+    set(GPS_ERR + 2, 1, o.gps.correlated_error_std_v_m.powi(2));
+    ProcessNoise {
+        qc_diag: q,
+        gps_err_tau_s: o.gps.correlated_error_time_s,
+    }
 }
 
 fn new_core(o: &EstimatorOptions, mask: StateMask) -> Core {

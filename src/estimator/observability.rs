@@ -21,7 +21,7 @@ use super::aid::tilt::tilt_measurement;
 use super::aid::zero_velocity::{zero_rate_measurement, zero_velocity_measurement};
 use super::options::EstimatorOptions;
 use super::predict::{CovAccumulator, core_a};
-use super::state::{BA, BBARO, CORE, MAG_B, MAG_N, N, Nominal, STATE_NAMES};
+use super::state::{BA, BBARO, CORE, GPS_ERR, MAG_B, MAG_N, N, Nominal, STATE_NAMES};
 
 /// Result of one analysis.
 #[derive(Debug, Clone, PartialEq)]
@@ -138,7 +138,7 @@ fn state_at(roll: f64, pitch: f64, yaw: f64) -> Nominal {
 /// Analyse the full error model with the sensors the options enable.
 pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> ConfiguredReport {
     // States kept: drop the ones the configuration freezes or disables.
-    let mut keep: Vec<usize> = (0..N).collect();
+    let mut keep: Vec<usize> = (0..GPS_ERR).collect();
     if !o.imu.estimate_accel_bias {
         keep.retain(|i| !(BA..BA + 3).contains(i));
     }

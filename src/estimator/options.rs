@@ -48,6 +48,16 @@ pub struct GpsOptions {
     pub default_h_acc_m: f64,
     pub default_v_acc_m: f64,
     pub default_vel_acc_mps: f64,
+    /// Time-correlated part of the GPS error (first-order Gauss–Markov):
+    /// horizontal and vertical σ, m, and correlation time, s.
+    pub correlated_error_std_m: f64,
+    pub correlated_error_std_v_m: f64,
+    pub correlated_error_time_s: f64,
+    /// Treat the correlated error as a *consider* state (Schmidt): its
+    /// uncertainty enters every gain and `P`, but it is never estimated.
+    pub correlated_error_consider: bool,
+    /// The white part of the reported accuracy: R = (fraction × h_acc)².
+    pub white_noise_fraction: f64,
     /// Lower bounds on the σ used (receivers are often optimistic), m / m/s.
     pub min_pos_std_m: f64,
     pub min_vel_std_mps: f64,

@@ -22,13 +22,16 @@
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
-use super::state::{ATT, BA, BG, CORE, Cov, N, Nominal, POS, VEL, skew};
+use super::state::{ATT, BA, BG, CORE, Cov, GPS_ERR, N, Nominal, POS, VEL, skew};
 
 /// Continuous white-noise intensities (variances per second) per error state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProcessNoise {
     /// Q_c diagonal; attitude and velocity noise are isotropic so `R Q Rᵀ = Q`.
+    /// For the Gauss–Markov GPS error states it is the stationary variance σ².
     pub qc_diag: [f64; N],
+    /// Correlation time of the GPS error states, s (`ḃ = −b/τ + w`).
+    pub gps_err_tau_s: f64,
 }
 
 /// How the covariance is discretized.
@@ -152,10 +155,24 @@ fn propagate_first_order(p: &mut Cov, acc: &CovAccumulator, noise: &ProcessNoise
     { let mut v = m.fixed_view_mut::<N, 3>(0, VEL); v += &col_vel; }
     { let mut v = m.fixed_view_mut::<N, 3>(0, POS); v += &col_pos; }
 
-    for i in 0..N {
+    for i in 0..GPS_ERR {
         m[(i, i)] += noise.qc_diag[i] * t;
     }
     *p = m;
+    propagate_gauss_markov(p, noise, t);
+}
+
+/// The GPS error states decay exactly: `Φ = e^{−T/τ}`, `Q_d = σ²(1 − e^{−2T/τ})`
+/// (both discretizations: the scalar solution is closed-form).
+fn propagate_gauss_markov(p: &mut Cov, noise: &ProcessNoise, t: f64) {
+    let phi = (-t / noise.gps_err_tau_s).exp();
+    for i in GPS_ERR..N {
+        for j in 0..N {
+            p[(i, j)] *= phi;
+            p[(j, i)] *= phi;
+        }
+        p[(i, i)] += noise.qc_diag[i] * (1.0 - phi * phi);
+    }
 }
 
 /// The continuous `A` of the 15 coupled states, from period averages.
@@ -208,9 +225,10 @@ fn propagate_exact(p: &mut Cov, acc: &CovAccumulator, noise: &ProcessNoise) {
         .copy_from(&new_co);
     p.fixed_view_mut::<{ N - CORE }, CORE>(CORE, 0)
         .copy_from(&new_co.transpose());
-    for i in CORE..N {
+    for i in CORE..GPS_ERR {
         p[(i, i)] += noise.qc_diag[i] * t;
     }
+    propagate_gauss_markov(p, noise, t);
 }
 
 #[cfg(test)]
@@ -243,7 +261,10 @@ mod tests {
         for (i, v) in q.iter_mut().enumerate() {
             *v = 1e-4 * (1.0 + i as f64);
         }
-        ProcessNoise { qc_diag: q }
+        ProcessNoise {
+            qc_diag: q,
+            gps_err_tau_s: 1e9,
+        }
     }
 
     #[test]
@@ -259,9 +280,10 @@ mod tests {
             }
         }
         let mut dense = f * p0 * f.transpose();
-        for i in 0..N {
+        for i in 0..GPS_ERR {
             dense[(i, i)] += noise.qc_diag[i] * acc.dt_s;
         }
+        propagate_gauss_markov(&mut dense, &noise, acc.dt_s);
         let mut p = p0;
         propagate_first_order(&mut p, &acc, &noise);
         assert!((p - dense).abs().max() < 1e-12, "{}", (p - dense).abs().max());

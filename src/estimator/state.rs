@@ -10,7 +10,7 @@
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// Error-state dimension.
-pub const N: usize = 22;
+pub const N: usize = 25;
 /// Attitude error δθ, NED, rad.
 pub const ATT: usize = 0;
 /// Velocity error, NED, m/s.
@@ -27,6 +27,11 @@ pub const BBARO: usize = 15;
 pub const MAG_N: usize = 16;
 /// Magnetometer body (hard-iron) bias error, body FRD, gauss.
 pub const MAG_B: usize = 19;
+/// Time-correlated GPS position error, NED, m: a first-order Gauss–Markov
+/// shaping state (receivers' errors wander over tens of seconds; fusing them
+/// as white noise makes the filter overconfident). A noise model, not a
+/// quantity of interest: it is left out of the observability analysis.
+pub const GPS_ERR: usize = 22;
 
 /// The core (inertial) states whose dynamics couple; the others are random walks.
 pub const CORE: usize = 15;
@@ -39,6 +44,7 @@ pub const STATE_NAMES: [&str; N] = [
     "att_n", "att_e", "att_d", "vel_n", "vel_e", "vel_d", "pos_n", "pos_e", "pos_d", "gyro_bias_x",
     "gyro_bias_y", "gyro_bias_z", "accel_bias_x", "accel_bias_y", "accel_bias_z", "baro_bias",
     "mag_earth_n", "mag_earth_e", "mag_earth_d", "mag_bias_x", "mag_bias_y", "mag_bias_z",
+    "gps_err_n", "gps_err_e", "gps_err_d",
 ];
 
 /// The nominal state.
@@ -60,6 +66,8 @@ pub struct Nominal {
     pub mag_earth_ned_gauss: Vector3<f64>,
     /// Magnetometer hard-iron bias, body FRD, gauss.
     pub mag_bias_body_gauss: Vector3<f64>,
+    /// Time-correlated GPS position error, NED, m.
+    pub gps_err_ned_m: Vector3<f64>,
 }
 
 impl Default for Nominal {
@@ -73,6 +81,7 @@ impl Default for Nominal {
             baro_bias_m: 0.0,
             mag_earth_ned_gauss: Vector3::zeros(),
             mag_bias_body_gauss: Vector3::zeros(),
+            gps_err_ned_m: Vector3::zeros(),
         }
     }
 }
@@ -89,6 +98,7 @@ impl Nominal {
         self.baro_bias_m += dx[BBARO];
         self.mag_earth_ned_gauss += dx.fixed_rows::<3>(MAG_N);
         self.mag_bias_body_gauss += dx.fixed_rows::<3>(MAG_B);
+        self.gps_err_ned_m += dx.fixed_rows::<3>(GPS_ERR);
     }
 
     pub fn is_finite(&self) -> bool {
@@ -100,6 +110,7 @@ impl Nominal {
             && self.baro_bias_m.is_finite()
             && self.mag_earth_ned_gauss.iter().all(|v| v.is_finite())
             && self.mag_bias_body_gauss.iter().all(|v| v.is_finite())
+            && self.gps_err_ned_m.iter().all(|v| v.is_finite())
     }
 }
 

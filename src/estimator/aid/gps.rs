@@ -17,7 +17,7 @@ use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use crate::estimator::core::Core;
 use crate::estimator::earth::Geodetic;
 use crate::estimator::options::GpsOptions;
-use crate::estimator::state::{N, POS, VEL};
+use crate::estimator::state::{GPS_ERR, N, Nominal, POS, VEL};
 use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
 use crate::sample::GpsSample;
 
@@ -47,7 +47,13 @@ pub fn quality_check(s: &GpsSample, o: &GpsOptions) -> GpsCheck {
     GpsCheck::Ok
 }
 
-/// Position measurement: `z = p + w`, `H = [0 0 I 0 …]`.
+/// Predicted GPS position: the position plus the time-correlated GPS error.
+pub fn predict_gps_position(pos_ned_m: &Vector3<f64>, x: &Nominal) -> Vector3<f64> {
+    pos_ned_m + x.gps_err_ned_m
+}
+
+/// Position measurement: `z = p + b_gps + w`, `H = [0 0 I 0 … I]`.
+/// `predicted_ned_m` is `p + b_gps` at the fix's time of validity.
 pub fn gps_position_measurement(
     z_ned_m: &Vector3<f64>,
     predicted_ned_m: &Vector3<f64>,
@@ -56,6 +62,8 @@ pub fn gps_position_measurement(
 ) -> Measurement<3> {
     let mut h = SMatrix::<f64, 3, N>::zeros();
     h.fixed_view_mut::<3, 3>(0, POS)
+        .copy_from(&nalgebra::Matrix3::identity());
+    h.fixed_view_mut::<3, 3>(0, GPS_ERR)
         .copy_from(&nalgebra::Matrix3::identity());
     let mut r = SMatrix::<f64, 3, 3>::zeros();
     r[(0, 0)] = sigma_h_m * sigma_h_m;
@@ -77,6 +85,8 @@ pub fn gps_horizontal_position_measurement(
     let mut h = SMatrix::<f64, 2, N>::zeros();
     h[(0, POS)] = 1.0;
     h[(1, POS + 1)] = 1.0;
+    h[(0, GPS_ERR)] = 1.0;
+    h[(1, GPS_ERR + 1)] = 1.0;
     Measurement {
         innovation: Vector2::new(z_ned_m.x - predicted_ned_m.x, z_ned_m.y - predicted_ned_m.y),
         h,
@@ -191,11 +201,18 @@ impl GpsAid {
             pos_ned_m: core.x.pos_ned_m,
         });
         let (sh, sv, svel) = self.sigmas(s);
+        let predicted = predict_gps_position(&past.pos_ned_m, &core.x);
+        // The correlated part of the error is carried by the GPS error
+        // states; the measurement noise is the white remainder.
+        let (wh, wv) = (
+            (sh * self.opts.white_noise_fraction).max(self.opts.min_pos_std_m),
+            (sv * self.opts.white_noise_fraction).max(self.opts.min_pos_std_m),
+        );
         let pos_outcome = if self.opts.fuse_height {
-            let m = gps_position_measurement(&z, &past.pos_ned_m, sh, sv);
+            let m = gps_position_measurement(&z, &predicted, wh, wv);
             core.fuse(&m, &self.gate, &[], &mut self.pos, s.time_us)
         } else {
-            let m = gps_horizontal_position_measurement(&z, &past.pos_ned_m, sh);
+            let m = gps_horizontal_position_measurement(&z, &predicted, wh);
             core.fuse(&m, &self.gate, &[], &mut self.pos, s.time_us)
         };
         let vel_outcome = if s.vel_valid {
@@ -205,11 +222,13 @@ impl GpsAid {
         } else {
             None
         };
-        let rejecting_too_long = |st: &AidStatus| {
-            st.rejecting_since_us
-                .is_some_and(|t0| s.time_us.saturating_sub(t0) as f64 * 1e-6 >= self.opts.reset_after_s)
+        // Not fused for `reset_after_s` (a long glitch, or the first fixes
+        // after an outage) and still rejected: reset to GPS.
+        let reset_after = self.opts.reset_after_s;
+        let stale = |st: &AidStatus| {
+            st.last_rejected_us == Some(s.time_us) && st.since_fused_s(s.time_us) >= reset_after
         };
-        if rejecting_too_long(&self.pos) || rejecting_too_long(&self.vel) {
+        if stale(&self.pos) || stale(&self.vel) {
             self.reset_to_fix(core, &z, &past.pos_ned_m, s, sh, sv, svel);
             return GpsEvent::Reset;
         }
@@ -236,6 +255,9 @@ impl GpsAid {
         core.x.pos_ned_m += dpos;
         core.reset_block(POS, 2, sh * sh);
         core.reset_block(POS + 2, 1, sv * sv);
+        core.x.gps_err_ned_m = Vector3::zeros();
+        core.reset_block(GPS_ERR, 2, self.opts.correlated_error_std_m.powi(2));
+        core.reset_block(GPS_ERR + 2, 1, self.opts.correlated_error_std_v_m.powi(2));
         let mut dvel = Vector3::zeros();
         if s.vel_valid {
             dvel.x = s.vel_n_mps - core.x.vel_ned_mps.x;
@@ -259,8 +281,8 @@ mod tests {
     fn gps_jacobians_match_finite_differences() {
         let x = generic_state();
         let z = Vector3::new(1.0, 2.0, 3.0);
-        let m = gps_position_measurement(&z, &x.pos_ned_m, 1.0, 2.0);
-        check(&x, |x| x.pos_ned_m, &m.h, 1e-6);
+        let m = gps_position_measurement(&z, &predict_gps_position(&x.pos_ned_m, &x), 1.0, 2.0);
+        check(&x, |x| predict_gps_position(&x.pos_ned_m, x), &m.h, 1e-6);
         let m = gps_velocity_measurement(&Vector2::new(1.0, 2.0), &x.vel_ned_mps, 0.3);
         check(&x, |x| Vector2::new(x.vel_ned_mps.x, x.vel_ned_mps.y), &m.h, 1e-6);
     }

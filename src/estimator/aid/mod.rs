@@ -70,6 +70,7 @@ pub(crate) mod jacobian_check {
             baro_bias_m: 1.5,
             mag_earth_ned_gauss: Vector3::new(0.21, 0.01, 0.43),
             mag_bias_body_gauss: Vector3::new(0.02, -0.01, 0.03),
+            gps_err_ned_m: Vector3::new(0.3, -0.4, 0.8),
         }
     }
 }
