@@ -1,0 +1,186 @@
+//! Whole-estimator flows on synthetic sensor streams generated here (a
+//! static start on tilted ground; a dropout; NaN input), independent of the
+//! decoder and of the mock autopilot.
+
+use mavnav::config::Config;
+use mavnav::estimator::{Estimate, Estimator, NavMode};
+use mavnav::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// Deterministic normal deviates (xorshift64* + Box–Muller).
+struct Rng(u64);
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+    fn vec(&mut self, sigma: f64) -> Vector3<f64> {
+        Vector3::new(self.normal(), self.normal(), self.normal()) * sigma
+    }
+}
+
+struct Static {
+    q_nb: UnitQuaternion<f64>,
+    gyro_bias: Vector3<f64>,
+    accel_bias: Vector3<f64>,
+    mag_n: Vector3<f64>,
+}
+
+/// A vehicle at rest for `secs` at 200 Hz with mag at 50 Hz, baro at 20 Hz,
+/// GPS at 5 Hz (Zurich). Gravity 9.8066 m/s², consumer-MEMS noise.
+fn static_stream(st: &Static, secs: f64, seed: u64) -> Vec<Sample> {
+    let mut rng = Rng(seed);
+    let g_n = Vector3::new(0.0, 0.0, 9.8066);
+    let f_b = -st.q_nb.inverse_transform_vector(&g_n);
+    let m_b = st.q_nb.inverse_transform_vector(&st.mag_n);
+    let dt_us = 5000u64;
+    let n = (secs * 200.0) as u64;
+    let mut out = Vec::new();
+    for k in 1..=n {
+        let t = k * dt_us;
+        let gyro_noise = 8.7e-5 * (200.0f64).sqrt();
+        let accel_noise = 1.2e-3 * (200.0f64).sqrt();
+        out.push(Sample::Imu(ImuSample {
+            time_us: t,
+            accel_mps2: f_b + st.accel_bias + rng.vec(accel_noise),
+            gyro_radps: st.gyro_bias + rng.vec(gyro_noise),
+            temperature_c: None,
+        }));
+        if k % 4 == 0 {
+            out.push(Sample::Mag(MagSample {
+                time_us: t,
+                field_gauss: m_b + rng.vec(0.002),
+            }));
+        }
+        if k % 10 == 0 {
+            out.push(Sample::Baro(BaroSample {
+                time_us: t,
+                pressure_pa: 95_000.0 + rng.normal() * 3.0,
+                temperature_c: Some(20.0),
+            }));
+        }
+        if k % 40 == 0 {
+            out.push(Sample::Gps(GpsSample {
+                time_us: t,
+                lat_deg: 47.397742 + rng.normal() * 0.3 / 111_000.0,
+                lon_deg: 8.545594 + rng.normal() * 0.3 / 75_000.0,
+                alt_msl_m: 488.0 + rng.normal() * 0.5,
+                vel_n_mps: rng.normal() * 0.05,
+                vel_e_mps: rng.normal() * 0.05,
+                vel_valid: true,
+                h_acc_m: Some(0.8),
+                v_acc_m: Some(1.2),
+                vel_acc_mps: Some(0.2),
+                fix_type: 3,
+                satellites: Some(12),
+            }));
+        }
+    }
+    out
+}
+
+fn zurich_static() -> Static {
+    // WMM at Zurich: declination ≈ 3.5°, inclination ≈ 63.5°, 0.48 G.
+    let d = 3.5f64.to_radians();
+    let i = 63.5f64.to_radians();
+    let h = 0.48 * i.cos();
+    Static {
+        q_nb: UnitQuaternion::from_euler_angles(2f64.to_radians(), -1.5f64.to_radians(), 40f64.to_radians()),
+        gyro_bias: Vector3::new(0.01, -0.008, 0.012),
+        accel_bias: Vector3::new(0.0, 0.0, 0.05),
+        mag_n: Vector3::new(h * d.cos(), h * d.sin(), 0.48 * i.sin()),
+    }
+}
+
+fn run(samples: &[Sample]) -> (Estimator, Vec<Estimate>) {
+    let cfg = Config::embedded_default();
+    let mut est = Estimator::new(&cfg.estimator_options());
+    let mut out = Vec::new();
+    for s in samples {
+        if let Some(e) = est.process(s) {
+            out.push(e);
+        }
+    }
+    (est, out)
+}
+
+#[test]
+fn static_start_captures_gyro_bias_and_tilt() {
+    let st = zurich_static();
+    let (est, out) = run(&static_stream(&st, 25.0, 7));
+    let last = out.last().expect("estimates after alignment");
+    assert_eq!(last.mode, NavMode::Navigating, "GPS fused at rest");
+    let (roll, pitch, yaw) = last.euler_rad();
+    let (tr, tp, ty) = st.q_nb.euler_angles();
+    assert!((roll - tr).abs().to_degrees() < 0.1, "roll {}", roll.to_degrees());
+    assert!((pitch - tp).abs().to_degrees() < 0.1, "pitch {}", pitch.to_degrees());
+    assert!((yaw - ty).abs().to_degrees() < 1.0, "yaw {}", yaw.to_degrees());
+    // Gyro bias to better than 0.01 °/s (earth rate is modelled).
+    let bg_err = (last.gyro_bias_radps - st.gyro_bias).norm().to_degrees();
+    assert!(bg_err < 0.01, "gyro bias error {bg_err} °/s");
+    assert!(last.vel_ned_mps.norm() < 0.02);
+    // The modes went waiting → aligning → navigating.
+    assert!(out.iter().any(|e| e.mode == NavMode::Aligning));
+    assert_eq!(est.counters.resets, 0);
+    assert!(out.iter().all(|e| e.q_nb.coords.iter().all(|v| v.is_finite())));
+}
+
+#[test]
+fn position_cells_are_unknown_until_the_first_gps_fix() {
+    let st = zurich_static();
+    let samples: Vec<Sample> = static_stream(&st, 12.0, 3)
+        .into_iter()
+        .filter(|s| !matches!(s, Sample::Gps(_)))
+        .collect();
+    let (_, out) = run(&samples);
+    assert!(!out.is_empty());
+    assert!(out.iter().all(|e| e.pos_ned_m.is_none() && e.lat_lon_alt.is_none()));
+    assert_eq!(out.last().unwrap().mode, NavMode::DeadReckoning);
+}
+
+#[test]
+fn same_input_gives_identical_estimates() {
+    let samples = static_stream(&zurich_static(), 10.0, 11);
+    let (_, a) = run(&samples);
+    let (_, b) = run(&samples);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn nan_inputs_are_counted_and_the_estimate_stays_finite() {
+    let mut samples = static_stream(&zurich_static(), 12.0, 5);
+    for s in samples.iter_mut().step_by(97) {
+        match s {
+            Sample::Imu(i) => i.accel_mps2.x = f64::NAN,
+            Sample::Mag(m) => m.field_gauss.y = f64::INFINITY,
+            Sample::Baro(b) => b.pressure_pa = f64::NAN,
+            Sample::Gps(g) => g.lat_deg = f64::NAN,
+        }
+    }
+    let (est, out) = run(&samples);
+    assert!(est.counters.nonfinite_inputs > 0);
+    assert!(!out.is_empty());
+    for e in &out {
+        assert!(e.q_nb.coords.iter().all(|v| v.is_finite()));
+        assert!(e.vel_ned_mps.iter().all(|v| v.is_finite()));
+        assert!(e.pos_std_ned_m.iter().all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn imu_gap_longer_than_a_second_resets_and_counts() {
+    let st = zurich_static();
+    let mut samples = static_stream(&st, 12.0, 9);
+    // Drop 2 s of everything in the middle.
+    samples.retain(|s| !(8_000_000..10_000_000).contains(&s.time_us()));
+    let (est, out) = run(&samples);
+    assert_eq!(est.counters.resets, 1);
+    assert!(out.iter().any(|e| e.reset_counter > out[0].reset_counter));
+}
