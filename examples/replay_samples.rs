@@ -29,8 +29,15 @@ fn main() -> anyhow::Result<()> {
                 gyro_radps: Vector3::new(f(5), f(6), f(7)),
                 temperature_c: None,
             }),
-            "mag" => Sample::Mag(MagSample { time_us: t, field_gauss: Vector3::new(f(8), f(9), f(10)) }),
-            "baro" => Sample::Baro(BaroSample { time_us: t, pressure_pa: f(11), temperature_c: None }),
+            "mag" => Sample::Mag(MagSample {
+                time_us: t,
+                field_gauss: Vector3::new(f(8), f(9), f(10)),
+            }),
+            "baro" => Sample::Baro(BaroSample {
+                time_us: t,
+                pressure_pa: f(11),
+                temperature_c: None,
+            }),
             _ => Sample::Gps(GpsSample {
                 time_us: t,
                 lat_deg: f(13),
@@ -52,7 +59,10 @@ fn main() -> anyhow::Result<()> {
     }
     eprintln!("{:?}", est.counters);
     for st in est.aid_status() {
-        eprintln!("{:>14}: fused {:>6} rejected {:>5}", st.name, st.fused, st.rejected);
+        eprintln!(
+            "{:>14}: fused {:>6} rejected {:>5}",
+            st.name, st.fused, st.rejected
+        );
     }
     out.finish()?;
     Ok(())

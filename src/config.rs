@@ -23,7 +23,9 @@ pub const ARDUPILOT_TOML: &str = include_str!("../config/ardupilot.toml");
 /// Errors that name the file, the key and what is allowed.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read config file {path}: {source} (check the path, or omit --config to use the embedded default)")]
+    #[error(
+        "cannot read config file {path}: {source} (check the path, or omit --config to use the embedded default)"
+    )]
     Io {
         path: String,
         source: std::io::Error,
@@ -117,7 +119,9 @@ impl Config {
     pub fn load(path: Option<&Path>) -> Result<Config, ConfigError> {
         match path {
             None => Ok(Config::embedded_default()),
-            Some(p) if p.as_os_str() == "px4" => Config::from_overrides(PX4_TOML, "config/px4.toml"),
+            Some(p) if p.as_os_str() == "px4" => {
+                Config::from_overrides(PX4_TOML, "config/px4.toml")
+            }
             Some(p) if p.as_os_str() == "ardupilot" => {
                 Config::from_overrides(ARDUPILOT_TOML, "config/ardupilot.toml")
             }
@@ -161,16 +165,46 @@ impl Config {
         )?;
         v.int("decode.baro_instance", d.baro_instance as i64, 0, 2)?;
         v.int("decode.gps_instance", d.gps_instance as i64, 0, 1)?;
-        v.int("decode.reorder_window_ms", d.reorder_window_ms as i64, 0, 2000)?;
-        v.int("decode.reboot_jump_ms", d.reboot_jump_ms as i64, 100, 60_000)?;
+        v.int(
+            "decode.reorder_window_ms",
+            d.reorder_window_ms as i64,
+            0,
+            2000,
+        )?;
+        v.int(
+            "decode.reboot_jump_ms",
+            d.reboot_jump_ms as i64,
+            100,
+            60_000,
+        )?;
 
         let i = &self.imu;
         v.float("imu.gyro_noise_density", i.gyro_noise_density, 1e-7, 1.0)?;
         v.float("imu.accel_noise_density", i.accel_noise_density, 1e-6, 10.0)?;
-        v.float("imu.gyro_bias_random_walk", i.gyro_bias_random_walk, 0.0, 0.1)?;
-        v.float("imu.accel_bias_random_walk", i.accel_bias_random_walk, 0.0, 1.0)?;
-        v.float("imu.gyro_turn_on_bias_max", i.gyro_turn_on_bias_max, 1e-5, 1.0)?;
-        v.float("imu.accel_turn_on_bias_max", i.accel_turn_on_bias_max, 1e-4, 5.0)?;
+        v.float(
+            "imu.gyro_bias_random_walk",
+            i.gyro_bias_random_walk,
+            0.0,
+            0.1,
+        )?;
+        v.float(
+            "imu.accel_bias_random_walk",
+            i.accel_bias_random_walk,
+            0.0,
+            1.0,
+        )?;
+        v.float(
+            "imu.gyro_turn_on_bias_max",
+            i.gyro_turn_on_bias_max,
+            1e-5,
+            1.0,
+        )?;
+        v.float(
+            "imu.accel_turn_on_bias_max",
+            i.accel_turn_on_bias_max,
+            1e-4,
+            5.0,
+        )?;
 
         let g = &self.gps;
         v.float("gps.delay_ms", g.delay_ms, 0.0, 1000.0)?;
@@ -181,10 +215,30 @@ impl Config {
         v.float("gps.default_h_acc_m", g.default_h_acc_m, 0.01, 100.0)?;
         v.float("gps.default_v_acc_m", g.default_v_acc_m, 0.01, 100.0)?;
         v.float("gps.default_vel_acc_mps", g.default_vel_acc_mps, 0.01, 10.0)?;
-        v.float("gps.correlated_error_std_m", g.correlated_error_std_m, 0.001, 100.0)?;
-        v.float("gps.correlated_error_std_v_m", g.correlated_error_std_v_m, 0.001, 100.0)?;
-        v.float("gps.correlated_error_time_s", g.correlated_error_time_s, 0.1, 10_000.0)?;
-        v.float("gps.white_noise_fraction", g.white_noise_fraction, 0.01, 1.0)?;
+        v.float(
+            "gps.correlated_error_std_m",
+            g.correlated_error_std_m,
+            0.001,
+            100.0,
+        )?;
+        v.float(
+            "gps.correlated_error_std_v_m",
+            g.correlated_error_std_v_m,
+            0.001,
+            100.0,
+        )?;
+        v.float(
+            "gps.correlated_error_time_s",
+            g.correlated_error_time_s,
+            0.1,
+            10_000.0,
+        )?;
+        v.float(
+            "gps.white_noise_fraction",
+            g.white_noise_fraction,
+            0.01,
+            1.0,
+        )?;
         v.float("gps.min_pos_std_m", g.min_pos_std_m, 0.001, 100.0)?;
         v.float("gps.min_vel_std_mps", g.min_vel_std_mps, 0.001, 10.0)?;
         v.float("gps.gate_sigma", g.gate_sigma, 1.0, 100.0)?;
@@ -194,36 +248,79 @@ impl Config {
         let b = &self.baro;
         v.float("baro.noise_m", b.noise_m, 0.001, 100.0)?;
         v.float("baro.bias_random_walk", b.bias_random_walk, 0.0, 10.0)?;
-        v.float("baro.initial_bias_std_m", b.initial_bias_std_m, 0.01, 1000.0)?;
+        v.float(
+            "baro.initial_bias_std_m",
+            b.initial_bias_std_m,
+            0.01,
+            1000.0,
+        )?;
         v.float("baro.gate_sigma", b.gate_sigma, 1.0, 100.0)?;
 
         let m = &self.mag;
         v.one_of("mag.fusion", &m.fusion, &["auto", "3d", "heading"])?;
         v.float("mag.noise_gauss", m.noise_gauss, 1e-5, 1.0)?;
         v.float("mag.heading_noise_deg", m.heading_noise_deg, 0.01, 90.0)?;
-        v.one_of("mag.declination_source", &m.declination_source, &["wmm", "config"])?;
+        v.one_of(
+            "mag.declination_source",
+            &m.declination_source,
+            &["wmm", "config"],
+        )?;
         v.float("mag.declination_deg", m.declination_deg, -180.0, 180.0)?;
         if crate::estimator::magfield::parse_date(&m.model_date).is_none() {
-            return Err(v.range("mag.model_date", format!("\"{}\"", m.model_date), "a date YYYY-MM-DD".into()));
+            return Err(v.range(
+                "mag.model_date",
+                format!("\"{}\"", m.model_date),
+                "a date YYYY-MM-DD".into(),
+            ));
         }
         v.float("mag.norm_tolerance", m.norm_tolerance, 0.0, 10.0)?;
-        v.float("mag.inclination_tolerance_deg", m.inclination_tolerance_deg, 0.0, 90.0)?;
+        v.float(
+            "mag.inclination_tolerance_deg",
+            m.inclination_tolerance_deg,
+            0.0,
+            90.0,
+        )?;
         v.float("mag.fuse_rate_hz", m.fuse_rate_hz, 0.1, 1000.0)?;
-        v.float("mag.earth_field_random_walk", m.earth_field_random_walk, 0.0, 1.0)?;
+        v.float(
+            "mag.earth_field_random_walk",
+            m.earth_field_random_walk,
+            0.0,
+            1.0,
+        )?;
         v.float("mag.bias_random_walk", m.bias_random_walk, 0.0, 1.0)?;
-        v.float("mag.initial_bias_std_gauss", m.initial_bias_std_gauss, 1e-5, 10.0)?;
-        v.float("mag.initial_earth_field_std_gauss", m.initial_earth_field_std_gauss, 1e-5, 10.0)?;
+        v.float(
+            "mag.initial_bias_std_gauss",
+            m.initial_bias_std_gauss,
+            1e-5,
+            10.0,
+        )?;
+        v.float(
+            "mag.initial_earth_field_std_gauss",
+            m.initial_earth_field_std_gauss,
+            1e-5,
+            10.0,
+        )?;
         v.float("mag.gate_sigma", m.gate_sigma, 1.0, 100.0)?;
 
         let z = &self.zupt;
         v.float("zupt.velocity_noise_mps", z.velocity_noise_mps, 1e-4, 10.0)?;
-        v.float("zupt.angular_rate_noise_radps", z.angular_rate_noise_radps, 1e-6, 1.0)?;
+        v.float(
+            "zupt.angular_rate_noise_radps",
+            z.angular_rate_noise_radps,
+            1e-6,
+            1.0,
+        )?;
         v.float("zupt.rate_hz", z.rate_hz, 0.1, 1000.0)?;
         v.float("zupt.window_s", z.window_s, 0.05, 2.0)?;
         v.float("zupt.gyro_max_radps", z.gyro_max_radps, 1e-4, 10.0)?;
         v.float("zupt.gyro_std_max_radps", z.gyro_std_max_radps, 1e-5, 10.0)?;
         v.float("zupt.accel_std_max_mps2", z.accel_std_max_mps2, 1e-4, 10.0)?;
-        v.float("zupt.accel_norm_tolerance_mps2", z.accel_norm_tolerance_mps2, 1e-3, 10.0)?;
+        v.float(
+            "zupt.accel_norm_tolerance_mps2",
+            z.accel_norm_tolerance_mps2,
+            1e-3,
+            10.0,
+        )?;
 
         let t = &self.tilt;
         v.float("tilt.noise_mps2", t.noise_mps2, 1e-4, 10.0)?;
@@ -235,18 +332,37 @@ impl Config {
         v.float("align.tilt_std_deg", a.tilt_std_deg, 0.01, 45.0)?;
         v.float("align.yaw_std_deg", a.yaw_std_deg, 0.01, 180.0)?;
         v.float("align.air_start_after_s", a.air_start_after_s, 0.1, 600.0)?;
-        v.float("align.air_start_tilt_std_deg", a.air_start_tilt_std_deg, 0.1, 90.0)?;
+        v.float(
+            "align.air_start_tilt_std_deg",
+            a.air_start_tilt_std_deg,
+            0.1,
+            90.0,
+        )?;
 
         let f = &self.filter;
-        v.one_of("filter.discretization", &f.discretization, &["first_order", "exact"])?;
-        v.float("filter.covariance_period_ms", f.covariance_period_ms, 0.0, 100.0)?;
+        v.one_of(
+            "filter.discretization",
+            &f.discretization,
+            &["first_order", "exact"],
+        )?;
+        v.float(
+            "filter.covariance_period_ms",
+            f.covariance_period_ms,
+            0.0,
+            100.0,
+        )?;
         v.float("filter.default_lat_deg", f.default_lat_deg, -90.0, 90.0)?;
         v.float("filter.default_lon_deg", f.default_lon_deg, -180.0, 180.0)?;
         v.float("filter.default_alt_m", f.default_alt_m, -500.0, 20_000.0)?;
         v.float("filter.min_att_std_deg", f.min_att_std_deg, 0.0, 10.0)?;
         v.float("filter.min_vel_std_mps", f.min_vel_std_mps, 0.0, 10.0)?;
         v.float("filter.min_pos_std_m", f.min_pos_std_m, 0.0, 100.0)?;
-        v.float("filter.reanchor_distance_m", f.reanchor_distance_m, 100.0, 1e7)?;
+        v.float(
+            "filter.reanchor_distance_m",
+            f.reanchor_distance_m,
+            100.0,
+            1e7,
+        )?;
         Ok(())
     }
 }

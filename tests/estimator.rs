@@ -92,7 +92,11 @@ fn zurich_static() -> Static {
     let i = 63.5f64.to_radians();
     let h = 0.48 * i.cos();
     Static {
-        q_nb: UnitQuaternion::from_euler_angles(2f64.to_radians(), -1.5f64.to_radians(), 40f64.to_radians()),
+        q_nb: UnitQuaternion::from_euler_angles(
+            2f64.to_radians(),
+            -1.5f64.to_radians(),
+            40f64.to_radians(),
+        ),
         gyro_bias: Vector3::new(0.01, -0.008, 0.012),
         accel_bias: Vector3::new(0.0, 0.0, 0.05),
         mag_n: Vector3::new(h * d.cos(), h * d.sin(), 0.48 * i.sin()),
@@ -119,9 +123,21 @@ fn static_start_captures_gyro_bias_and_tilt() {
     assert_eq!(last.mode, NavMode::Navigating, "GPS fused at rest");
     let (roll, pitch, yaw) = last.euler_rad();
     let (tr, tp, ty) = st.q_nb.euler_angles();
-    assert!((roll - tr).abs().to_degrees() < 0.1, "roll {}", roll.to_degrees());
-    assert!((pitch - tp).abs().to_degrees() < 0.1, "pitch {}", pitch.to_degrees());
-    assert!((yaw - ty).abs().to_degrees() < 1.0, "yaw {}", yaw.to_degrees());
+    assert!(
+        (roll - tr).abs().to_degrees() < 0.1,
+        "roll {}",
+        roll.to_degrees()
+    );
+    assert!(
+        (pitch - tp).abs().to_degrees() < 0.1,
+        "pitch {}",
+        pitch.to_degrees()
+    );
+    assert!(
+        (yaw - ty).abs().to_degrees() < 1.0,
+        "yaw {}",
+        yaw.to_degrees()
+    );
     // Gyro bias to better than 0.01 °/s (earth rate is modelled).
     let bg_err = (last.gyro_bias_radps - st.gyro_bias).norm().to_degrees();
     assert!(bg_err < 0.01, "gyro bias error {bg_err} °/s");
@@ -129,7 +145,10 @@ fn static_start_captures_gyro_bias_and_tilt() {
     // The modes went waiting → aligning → navigating.
     assert!(out.iter().any(|e| e.mode == NavMode::Aligning));
     assert_eq!(est.counters.resets, 0);
-    assert!(out.iter().all(|e| e.q_nb.coords.iter().all(|v| v.is_finite())));
+    assert!(
+        out.iter()
+            .all(|e| e.q_nb.coords.iter().all(|v| v.is_finite()))
+    );
 }
 
 #[test]
@@ -141,7 +160,10 @@ fn position_cells_are_unknown_until_the_first_gps_fix() {
         .collect();
     let (_, out) = run(&samples);
     assert!(!out.is_empty());
-    assert!(out.iter().all(|e| e.pos_ned_m.is_none() && e.lat_lon_alt.is_none()));
+    assert!(
+        out.iter()
+            .all(|e| e.pos_ned_m.is_none() && e.lat_lon_alt().is_none())
+    );
     assert_eq!(out.last().unwrap().mode, NavMode::DeadReckoning);
 }
 

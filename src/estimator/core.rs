@@ -93,7 +93,8 @@ impl Core {
             f_b: accel - self.x.accel_bias_mps2,
             dt_s,
         };
-        let (r_mid, f_n) = integrate_nominal(&mut self.x, &step, &self.earth_rate_n, &self.gravity_n);
+        let (r_mid, f_n) =
+            integrate_nominal(&mut self.x, &step, &self.earth_rate_n, &self.gravity_n);
         self.acc.add(&r_mid, &f_n, dt_s);
         if self.acc.dt_s >= self.cov_period_s {
             self.flush_covariance();
@@ -127,7 +128,15 @@ impl Core {
         for &i in extra_frozen {
             mask.0[i] = false;
         }
-        let (outcome, dx) = fuse(&mut self.p, meas, gate, &mask, &self.floors, status, time_us);
+        let (outcome, dx) = fuse(
+            &mut self.p,
+            meas,
+            gate,
+            &mask,
+            &self.floors,
+            status,
+            time_us,
+        );
         if outcome == Outcome::Fused {
             self.apply(&dx);
         }

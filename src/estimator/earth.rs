@@ -93,9 +93,15 @@ impl Geodetic {
         let (sl, cl) = self.lat_rad.sin_cos();
         let (so, co) = self.lon_rad.sin_cos();
         Matrix3::new(
-            -sl * co, -sl * so, cl, //
-            -so, co, 0.0, //
-            -cl * co, -cl * so, -sl,
+            -sl * co,
+            -sl * so,
+            cl, //
+            -so,
+            co,
+            0.0, //
+            -cl * co,
+            -cl * so,
+            -sl,
         )
     }
 }
@@ -137,7 +143,9 @@ mod tests {
     fn normal_gravity_matches_published_values() {
         // NIMA TR8350.2 table: γ_e = 9.7803253359, γ_p = 9.8321849378 m/s².
         assert!((normal_gravity_mps2(0.0, 0.0) - 9.780_325_335_9).abs() < 1e-9);
-        assert!((normal_gravity_mps2(std::f64::consts::FRAC_PI_2, 0.0) - 9.832_184_937_8).abs() < 1e-8);
+        assert!(
+            (normal_gravity_mps2(std::f64::consts::FRAC_PI_2, 0.0) - 9.832_184_937_8).abs() < 1e-8
+        );
         // Free-air gradient ≈ −3.086e-6 s⁻² per metre.
         let d = normal_gravity_mps2(0.8, 1000.0) - normal_gravity_mps2(0.8, 0.0);
         assert!((d + 3.086e-3).abs() < 2e-5, "{d}");

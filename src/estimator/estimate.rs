@@ -2,6 +2,8 @@
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
+use super::earth::LocalFrame;
+
 /// The navigation mode (the `state` column of the estimates CSV).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum NavMode {
@@ -40,8 +42,8 @@ pub struct Estimate {
     pub pos_ned_m: Option<Vector3<f64>>,
     /// Position relative to where the estimator started, NED m (always known).
     pub pos_rel_start_ned_m: Vector3<f64>,
-    /// WGS-84 latitude, longitude (deg) and altitude AMSL (m), when the origin is known.
-    pub lat_lon_alt: Option<(f64, f64, f64)>,
+    /// The local frame (origin), when known; see [`Estimate::lat_lon_alt`].
+    pub frame: Option<LocalFrame>,
     pub gyro_bias_radps: Vector3<f64>,
     pub accel_bias_mps2: Vector3<f64>,
     /// Bias-corrected body rate, body FRD, rad/s.
@@ -66,6 +68,14 @@ impl Estimate {
     /// Velocity in body FRD, m/s.
     pub fn vel_body_mps(&self) -> Vector3<f64> {
         self.q_nb.inverse_transform_vector(&self.vel_ned_mps)
+    }
+
+    /// WGS-84 latitude, longitude (deg) and altitude AMSL (m), when the
+    /// origin is known (computed on demand: the exact ECEF inverse is not free).
+    pub fn lat_lon_alt(&self) -> Option<(f64, f64, f64)> {
+        let (frame, pos) = (self.frame?, self.pos_ned_m?);
+        let g = frame.to_geodetic(&pos);
+        Some((g.lat_rad.to_degrees(), g.lon_rad.to_degrees(), g.alt_m))
     }
 
     /// Rotation matrix body → NED.

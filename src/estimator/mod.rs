@@ -170,7 +170,11 @@ impl Estimator {
             counters: EstimatorCounters::default(),
             last_reset: None,
         };
-        e.mag.model = e.field_at(opts.filter.default_lat_deg, opts.filter.default_lon_deg, opts.filter.default_alt_m);
+        e.mag.model = e.field_at(
+            opts.filter.default_lat_deg,
+            opts.filter.default_lon_deg,
+            opts.filter.default_alt_m,
+        );
         e
     }
 
@@ -275,7 +279,9 @@ impl Estimator {
     }
 
     fn on_imu(&mut self, s: &ImuSample) -> Option<Estimate> {
-        if !(s.accel_mps2.iter().all(|v| v.is_finite()) && s.gyro_radps.iter().all(|v| v.is_finite())) {
+        if !(s.accel_mps2.iter().all(|v| v.is_finite())
+            && s.gyro_radps.iter().all(|v| v.is_finite()))
+        {
             self.counters.nonfinite_inputs += 1;
             return None;
         }
@@ -314,7 +320,8 @@ impl Estimator {
         let h = dt / steps;
         for k in 0..steps as u64 {
             let t = prev.time_us + ((k + 1) as f64 * h * 1e6) as u64;
-            self.core.predict(t.min(s.time_us), &s.gyro_radps, &s.accel_mps2, h);
+            self.core
+                .predict(t.min(s.time_us), &s.gyro_radps, &s.accel_mps2, h);
         }
         self.core.time_us = s.time_us;
 
@@ -330,16 +337,20 @@ impl Estimator {
 
     /// Zero-velocity / zero-rate / tilt updates when the IMU says quiet.
     fn quiet_updates(&mut self, time_us: u64, at_rest: bool) {
-        let Some(stats) = self.rest.stats() else { return };
+        let Some(stats) = self.rest.stats() else {
+            return;
+        };
         if at_rest {
             self.zupt.on_rest(&mut self.core, time_us, &stats.mean_gyro);
-            self.tilt.on_quiet(&mut self.core, time_us, &stats.mean_accel, 1.0);
+            self.tilt
+                .on_quiet(&mut self.core, time_us, &stats.mean_accel, 1.0);
         } else if self.mode == NavMode::DeadReckoning
             && (stats.mean_accel.norm() - self.core.gravity_mps2()).abs() < 0.3
             && stats.mean_gyro.norm() < 0.2
         {
             // No GPS, low dynamics: a loose inclinometer keeps tilt bounded.
-            self.tilt.on_quiet(&mut self.core, time_us, &stats.mean_accel, 5.0);
+            self.tilt
+                .on_quiet(&mut self.core, time_us, &stats.mean_accel, 5.0);
         }
     }
 
@@ -351,10 +362,15 @@ impl Estimator {
                 let elapsed = time_us.saturating_sub(started) as f64 * 1e-6;
                 let std = self.att_std_rpy();
                 let tilt_ok = std.x.max(std.y) <= self.opts.align.tilt_std_deg.to_radians();
-                let yaw_ok = std.z <= self.opts.align.yaw_std_deg.to_radians() || !self.opts.mag.enabled;
+                let yaw_ok =
+                    std.z <= self.opts.align.yaw_std_deg.to_radians() || !self.opts.mag.enabled;
                 let done = elapsed >= self.opts.align.min_fine_s && tilt_ok && yaw_ok;
                 if done || !at_rest {
-                    self.mode = if gps_ok { NavMode::Navigating } else { NavMode::DeadReckoning };
+                    self.mode = if gps_ok {
+                        NavMode::Navigating
+                    } else {
+                        NavMode::DeadReckoning
+                    };
                     if done {
                         info!(
                             t_s = time_us as f64 * 1e-6,
@@ -363,7 +379,10 @@ impl Estimator {
                             "aligned"
                         );
                     } else {
-                        warn!(t_s = time_us as f64 * 1e-6, "motion before fine alignment completed");
+                        warn!(
+                            t_s = time_us as f64 * 1e-6,
+                            "motion before fine alignment completed"
+                        );
                     }
                 }
             }
@@ -388,7 +407,10 @@ impl Estimator {
             return;
         }
         self.rest_since_us = None;
-        let waited = s.time_us.saturating_sub(self.first_imu_us.unwrap_or(s.time_us)) as f64 * 1e-6;
+        let waited = s
+            .time_us
+            .saturating_sub(self.first_imu_us.unwrap_or(s.time_us)) as f64
+            * 1e-6;
         if waited < self.opts.align.air_start_after_s {
             return;
         }
@@ -410,7 +432,10 @@ impl Estimator {
         let pitch = f.x.atan2((f.y * f.y + f.z * f.z).sqrt());
         let declination = self.mag.declination_rad();
         let (yaw, yaw_std) = match (self.opts.mag.enabled, self.last_mag) {
-            (true, Some(m)) => (mag_heading(&m.field_gauss, roll, pitch, declination), 10f64.to_radians()),
+            (true, Some(m)) => (
+                mag_heading(&m.field_gauss, roll, pitch, declination),
+                10f64.to_radians(),
+            ),
             _ => (0.0, std::f64::consts::PI),
         };
         self.declination_used_rad = declination;
@@ -424,7 +449,8 @@ impl Estimator {
         x.baro_bias_m = 0.0;
         self.init_mag_states(&q);
         let o = &self.opts;
-        let tilt_std = (o.imu.accel_turn_on_bias_max / 3.0 / self.core.gravity_mps2()).max(1f64.to_radians());
+        let tilt_std =
+            (o.imu.accel_turn_on_bias_max / 3.0 / self.core.gravity_mps2()).max(1f64.to_radians());
         let n = stats.n as f64;
         let bg_std = (stats.gyro_std / n.sqrt()).max(0.02 * o.imu.gyro_turn_on_bias_max / 3.0);
         self.init_covariance(tilt_std, yaw_std, 0.05, 1.0, bg_std);
@@ -445,14 +471,21 @@ impl Estimator {
     /// acceleration), heading from the magnetometer or else the GPS course,
     /// velocity and position from GPS, all with wide uncertainties.
     fn air_start(&mut self, s: &ImuSample, g: &GpsSample) {
-        let f = self.rest.stats().map(|st| st.mean_accel).unwrap_or(s.accel_mps2);
+        let f = self
+            .rest
+            .stats()
+            .map(|st| st.mean_accel)
+            .unwrap_or(s.accel_mps2);
         let roll = (-f.y).atan2(-f.z);
         let pitch = f.x.atan2((f.y * f.y + f.z * f.z).sqrt());
         let course = g.vel_e_mps.atan2(g.vel_n_mps);
         let speed = g.vel_n_mps.hypot(g.vel_e_mps);
         let declination = self.mag.declination_rad();
         let (yaw, yaw_std) = match (self.opts.mag.enabled, self.last_mag) {
-            (true, Some(m)) => (mag_heading(&m.field_gauss, roll, pitch, declination), 15f64.to_radians()),
+            (true, Some(m)) => (
+                mag_heading(&m.field_gauss, roll, pitch, declination),
+                15f64.to_radians(),
+            ),
             _ if speed > 3.0 => (course, 30f64.to_radians()),
             _ => (0.0, std::f64::consts::PI),
         };
@@ -468,7 +501,13 @@ impl Estimator {
         let o = &self.opts;
         let tilt_std = o.align.air_start_tilt_std_deg.to_radians();
         let (sh, _, svel) = self.gps.sigmas(g);
-        self.init_covariance(tilt_std, yaw_std, svel.max(1.0), sh, o.imu.gyro_turn_on_bias_max / 3.0);
+        self.init_covariance(
+            tilt_std,
+            yaw_std,
+            svel.max(1.0),
+            sh,
+            o.imu.gyro_turn_on_bias_max / 3.0,
+        );
         self.core.history.clear();
         self.core.time_us = s.time_us;
         self.set_origin(Geodetic::from_deg(g.lat_deg, g.lon_deg, g.alt_msl_m), g);
@@ -493,7 +532,14 @@ impl Estimator {
         };
     }
 
-    fn init_covariance(&mut self, tilt_std: f64, yaw_std: f64, vel_std: f64, pos_std: f64, bg_std: f64) {
+    fn init_covariance(
+        &mut self,
+        tilt_std: f64,
+        yaw_std: f64,
+        vel_std: f64,
+        pos_std: f64,
+        bg_std: f64,
+    ) {
         let o = &self.opts;
         let mut p = Cov::zeros();
         let mut set = |start: usize, len: usize, sd: f64| {
@@ -527,7 +573,12 @@ impl Estimator {
     /// difference between the declination used at alignment and the real one.
     fn set_origin(&mut self, fix: Geodetic, g: &GpsSample) {
         let t_valid = self.gps.validity_us(g);
-        let past = self.core.history.at(t_valid).map(|p| p.pos_ned_m).unwrap_or(self.core.x.pos_ned_m);
+        let past = self
+            .core
+            .history
+            .at(t_valid)
+            .map(|p| p.pos_ned_m)
+            .unwrap_or(self.core.x.pos_ned_m);
         let dpos = -past;
         self.core.x.pos_ned_m += dpos;
         self.core.history.shift(&dpos, &Vector3::zeros());
@@ -538,15 +589,19 @@ impl Estimator {
         self.core.x.gps_err_ned_m = Vector3::zeros();
         self.core
             .reset_block(GPS_ERR, 2, self.opts.gps.correlated_error_std_m.powi(2));
-        self.core
-            .reset_block(GPS_ERR + 2, 1, self.opts.gps.correlated_error_std_v_m.powi(2));
+        self.core.reset_block(
+            GPS_ERR + 2,
+            1,
+            self.opts.gps.correlated_error_std_v_m.powi(2),
+        );
         self.core.frame = Some(LocalFrame::new(fix));
         self.core.alt_ref_m = Some(fix.alt_m);
         self.core.x.baro_bias_m = match self.last_baro_alt_m {
             Some(h) => h - (fix.alt_m - self.core.x.pos_ned_m.z),
             None => 0.0,
         };
-        self.core.reset_block(BBARO, 1, self.opts.baro.initial_bias_std_m.powi(2));
+        self.core
+            .reset_block(BBARO, 1, self.opts.baro.initial_bias_std_m.powi(2));
         self.core.set_location(fix.lat_rad, fix.alt_m);
         let field = self.field_at(g.lat_deg, g.lon_deg, g.alt_msl_m);
         if field.is_some() {
@@ -555,14 +610,20 @@ impl Estimator {
         let new_decl = self.mag.declination_rad();
         let d_decl = new_decl - self.declination_used_rad;
         if self.opts.mag.enabled && self.last_mag.is_some() && d_decl.abs() > 1e-6 {
-            let rz = UnitQuaternion::from_rotation_matrix(&Rotation3::from_axis_angle(&Vector3::z_axis(), d_decl));
+            let rz = UnitQuaternion::from_rotation_matrix(&Rotation3::from_axis_angle(
+                &Vector3::z_axis(),
+                d_decl,
+            ));
             self.core.x.q_nb = rz * self.core.x.q_nb;
         }
         self.declination_used_rad = new_decl;
         if let Some(m) = self.mag.model {
             self.core.x.mag_earth_ned_gauss = m.ned_gauss;
-            self.core
-                .reset_block(MAG_N, 3, self.opts.mag.initial_earth_field_std_gauss.powi(2));
+            self.core.reset_block(
+                MAG_N,
+                3,
+                self.opts.mag.initial_earth_field_std_gauss.powi(2),
+            );
         }
         self.bump_reset_counter();
         info!(
@@ -615,7 +676,10 @@ impl Estimator {
         match self.gps.on_sample(&mut self.core, s) {
             GpsEvent::SetOrigin(fix) => self.set_origin(fix, s),
             GpsEvent::Reset => {
-                warn!(t_s = s.time_us as f64 * 1e-6, "GPS rejected for too long: position reset to GPS");
+                warn!(
+                    t_s = s.time_us as f64 * 1e-6,
+                    "GPS rejected for too long: position reset to GPS"
+                );
                 self.bump_reset_counter();
             }
             GpsEvent::Processed { .. } => {
@@ -634,17 +698,23 @@ impl Estimator {
         let (_, _, yaw) = self.core.x.q_nb.euler_angles();
         let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner();
         let p_h = rz.transpose() * p_att * rz;
-        Vector3::new(p_h[(0, 0)].max(0.0).sqrt(), p_h[(1, 1)].max(0.0).sqrt(), p_att[(2, 2)].max(0.0).sqrt())
+        Vector3::new(
+            p_h[(0, 0)].max(0.0).sqrt(),
+            p_h[(1, 1)].max(0.0).sqrt(),
+            p_att[(2, 2)].max(0.0).sqrt(),
+        )
     }
 
     fn estimate(&self, s: &ImuSample) -> Estimate {
         let x = &self.core.x;
         let p = &self.core.p;
-        let diag_sqrt = |i: usize| Vector3::new(p[(i, i)].sqrt(), p[(i + 1, i + 1)].sqrt(), p[(i + 2, i + 2)].sqrt());
-        let lla = self.core.frame.map(|f| {
-            let g = f.to_geodetic(&x.pos_ned_m);
-            (g.lat_rad.to_degrees(), g.lon_rad.to_degrees(), g.alt_m)
-        });
+        let diag_sqrt = |i: usize| {
+            Vector3::new(
+                p[(i, i)].sqrt(),
+                p[(i + 1, i + 1)].sqrt(),
+                p[(i + 2, i + 2)].sqrt(),
+            )
+        };
         Estimate {
             time_us: s.time_us,
             mode: self.mode,
@@ -652,7 +722,7 @@ impl Estimator {
             vel_ned_mps: x.vel_ned_mps,
             pos_ned_m: self.core.frame.map(|_| x.pos_ned_m),
             pos_rel_start_ned_m: x.pos_ned_m + self.start_offset_ned_m,
-            lat_lon_alt: lla,
+            frame: self.core.frame,
             gyro_bias_radps: x.gyro_bias_radps,
             accel_bias_mps2: x.accel_bias_mps2,
             angular_rate_body_radps: s.gyro_radps - x.gyro_bias_radps,

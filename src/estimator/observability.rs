@@ -227,7 +227,11 @@ pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> Configu
         condition,
         analysed_states: keep.iter().map(|&i| STATE_NAMES[i]).collect(),
         rank: res.rank,
-        unobservable: res.unobservable.iter().map(|&i| STATE_NAMES[keep[i]]).collect(),
+        unobservable: res
+            .unobservable
+            .iter()
+            .map(|&i| STATE_NAMES[keep[i]])
+            .collect(),
     }
 }
 

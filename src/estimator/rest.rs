@@ -136,7 +136,10 @@ impl RestDetector {
         let mg = self.sum_g / n;
         let ma = self.sum_a / n;
         let var = |s2: &Vector3<f64>, m: &Vector3<f64>| -> f64 {
-            ((s2 / n) - m.component_mul(m)).iter().map(|v| v.max(0.0)).sum::<f64>()
+            ((s2 / n) - m.component_mul(m))
+                .iter()
+                .map(|v| v.max(0.0))
+                .sum::<f64>()
         };
         Some(WindowStats {
             n: self.len,
@@ -178,7 +181,11 @@ mod tests {
         let mut d = RestDetector::new(th(), 512);
         for i in 0..200u64 {
             let wobble = if i % 2 == 0 { 1e-3 } else { -1e-3 };
-            d.push(i * 5000, Vector3::new(0.01, wobble, 0.0), Vector3::new(0.0, 0.0, -9.81));
+            d.push(
+                i * 5000,
+                Vector3::new(0.01, wobble, 0.0),
+                Vector3::new(0.0, 0.0, -9.81),
+            );
         }
         assert!(d.at_rest(9.81));
         for i in 200..400u64 {

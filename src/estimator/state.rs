@@ -41,10 +41,31 @@ pub type ErrVec = SVector<f64, N>;
 
 /// Names of the error states, for logs and the observability report.
 pub const STATE_NAMES: [&str; N] = [
-    "att_n", "att_e", "att_d", "vel_n", "vel_e", "vel_d", "pos_n", "pos_e", "pos_d", "gyro_bias_x",
-    "gyro_bias_y", "gyro_bias_z", "accel_bias_x", "accel_bias_y", "accel_bias_z", "baro_bias",
-    "mag_earth_n", "mag_earth_e", "mag_earth_d", "mag_bias_x", "mag_bias_y", "mag_bias_z",
-    "gps_err_n", "gps_err_e", "gps_err_d",
+    "att_n",
+    "att_e",
+    "att_d",
+    "vel_n",
+    "vel_e",
+    "vel_d",
+    "pos_n",
+    "pos_e",
+    "pos_d",
+    "gyro_bias_x",
+    "gyro_bias_y",
+    "gyro_bias_z",
+    "accel_bias_x",
+    "accel_bias_y",
+    "accel_bias_z",
+    "baro_bias",
+    "mag_earth_n",
+    "mag_earth_e",
+    "mag_earth_d",
+    "mag_bias_x",
+    "mag_bias_y",
+    "mag_bias_z",
+    "gps_err_n",
+    "gps_err_e",
+    "gps_err_d",
 ];
 
 /// The nominal state.

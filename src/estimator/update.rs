@@ -183,15 +183,17 @@ pub fn symmetrize_and_floor(p: &mut Cov, floors: &[f64; N]) {
 pub fn erfc(x: f64) -> f64 {
     let z = x.abs();
     let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t * (-z * z - 1.265_512_23
-        + t * (1.000_023_68
-            + t * (0.374_091_96
-                + t * (0.096_784_18
-                    + t * (-0.186_288_06
-                        + t * (0.278_868_07
-                            + t * (-1.135_203_98
-                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-        .exp();
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
     if x >= 0.0 { r } else { 2.0 - r }
 }
 
@@ -201,10 +203,7 @@ pub fn chi2_upper_tail(dof: usize, x: f64) -> f64 {
     match dof {
         1 => erfc((x / 2.0).sqrt()),
         2 => (-x / 2.0).exp(),
-        _ => {
-            erfc((x / 2.0).sqrt())
-                + (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp()
-        }
+        _ => erfc((x / 2.0).sqrt()) + (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp(),
     }
 }
 
@@ -252,13 +251,29 @@ mod tests {
         let mut p = Cov::identity() * 4.0;
         let mut st = AidStatus::new("t");
         let gate = Gate::from_sigma(5.0);
-        let (o, dx) = fuse(&mut p, &scalar_meas(3, 1.0, 1.0), &gate, &StateMask::all(), &[0.0; N], &mut st, 1);
+        let (o, dx) = fuse(
+            &mut p,
+            &scalar_meas(3, 1.0, 1.0),
+            &gate,
+            &StateMask::all(),
+            &[0.0; N],
+            &mut st,
+            1,
+        );
         assert_eq!(o, Outcome::Fused);
         // K = 4/5, dx = 0.8, P = 4 − 16/5 = 0.8.
         assert!((dx[3] - 0.8).abs() < 1e-12);
         assert!((p[(3, 3)] - 0.8).abs() < 1e-12);
         assert!((p[(0, 0)] - 4.0).abs() < 1e-12);
-        let (o, _) = fuse(&mut p, &scalar_meas(3, 100.0, 1.0), &gate, &StateMask::all(), &[0.0; N], &mut st, 2);
+        let (o, _) = fuse(
+            &mut p,
+            &scalar_meas(3, 100.0, 1.0),
+            &gate,
+            &StateMask::all(),
+            &[0.0; N],
+            &mut st,
+            2,
+        );
         assert_eq!(o, Outcome::Rejected);
         assert_eq!(st.rejected, 1);
         assert_eq!(st.rejecting_since_us, Some(2));
@@ -280,7 +295,15 @@ mod tests {
             r: SMatrix::<f64, 1, 1>::new(1.0),
         };
         let mut st = AidStatus::new("t");
-        let (o, dx) = fuse(&mut p, &m, &Gate::from_sigma(5.0), &mask, &[0.0; N], &mut st, 0);
+        let (o, dx) = fuse(
+            &mut p,
+            &m,
+            &Gate::from_sigma(5.0),
+            &mask,
+            &[0.0; N],
+            &mut st,
+            0,
+        );
         assert_eq!(o, Outcome::Fused);
         assert_eq!(dx[1], 0.0);
         assert!(dx[0] > 0.0);

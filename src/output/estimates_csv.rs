@@ -29,7 +29,7 @@ impl<W: Write> EstimatesCsv<W> {
     pub fn write(&mut self, e: &Estimate) -> io::Result<()> {
         let o = &mut self.out;
         write!(o, "{},{},", e.time_us, e.mode.name())?;
-        match e.lat_lon_alt {
+        match e.lat_lon_alt() {
             Some((lat, lon, alt)) => write!(o, "{lat:.9},{lon:.9},{alt:.4},")?,
             None => write!(o, ",,,")?,
         }
@@ -42,12 +42,29 @@ impl<W: Write> EstimatesCsv<W> {
         // Keep qw ≥ 0 (q and −q are the same attitude) for readable output.
         let q = e.q_nb.quaternion();
         let s = if q.w < 0.0 { -1.0 } else { 1.0 };
-        write!(o, "{:.7},{:.7},{:.7},{:.7},", s * q.w, s * q.i, s * q.j, s * q.k)?;
+        write!(
+            o,
+            "{:.7},{:.7},{:.7},{:.7},",
+            s * q.w,
+            s * q.i,
+            s * q.j,
+            s * q.k
+        )?;
         let (r, p, y) = e.euler_rad();
-        write!(o, "{:.4},{:.4},{:.4},", r.to_degrees(), p.to_degrees(), y.to_degrees())?;
+        write!(
+            o,
+            "{:.4},{:.4},{:.4},",
+            r.to_degrees(),
+            p.to_degrees(),
+            y.to_degrees()
+        )?;
         let bg = e.gyro_bias_radps;
         let ba = e.accel_bias_mps2;
-        write!(o, "{:.7},{:.7},{:.7},{:.5},{:.5},{:.5},", bg.x, bg.y, bg.z, ba.x, ba.y, ba.z)?;
+        write!(
+            o,
+            "{:.7},{:.7},{:.7},{:.5},{:.5},{:.5},",
+            bg.x, bg.y, bg.z, ba.x, ba.y, ba.z
+        )?;
         let ps = e.pos_std_ned_m;
         let vs = e.vel_std_ned_mps;
         if e.pos_ned_m.is_some() {

@@ -25,7 +25,12 @@ pub fn predict_baro_alt(x: &Nominal, alt_ref_m: f64) -> f64 {
 }
 
 /// Innovation and Jacobian of a barometric altitude.
-pub fn baro_measurement(alt_baro_m: f64, x: &Nominal, alt_ref_m: f64, sigma_m: f64) -> Measurement<1> {
+pub fn baro_measurement(
+    alt_baro_m: f64,
+    x: &Nominal,
+    alt_ref_m: f64,
+    sigma_m: f64,
+) -> Measurement<1> {
     let mut h = SMatrix::<f64, 1, N>::zeros();
     h[(0, POS + 2)] = -1.0;
     h[(0, BBARO)] = 1.0;
@@ -54,7 +59,12 @@ impl BaroAid {
 
     /// Fuse one sample. `bias_observable` is false while no GPS height is
     /// fused: the bias is then frozen (Schmidt update).
-    pub fn fuse(&mut self, core: &mut Core, s: &BaroSample, bias_observable: bool) -> Option<Outcome> {
+    pub fn fuse(
+        &mut self,
+        core: &mut Core,
+        s: &BaroSample,
+        bias_observable: bool,
+    ) -> Option<Outcome> {
         if !self.opts.enabled {
             return None;
         }
@@ -90,6 +100,11 @@ mod tests {
     fn baro_jacobian_matches_finite_differences() {
         let x = generic_state();
         let m = baro_measurement(500.0, &x, 480.0, 0.5);
-        check(&x, |x| SVector::<f64, 1>::new(predict_baro_alt(x, 480.0)), &m.h, 1e-6);
+        check(
+            &x,
+            |x| SVector::<f64, 1>::new(predict_baro_alt(x, 480.0)),
+            &m.h,
+            1e-6,
+        );
     }
 }

@@ -176,13 +176,16 @@ impl GpsAid {
         (
             s.h_acc_m.unwrap_or(o.default_h_acc_m).max(o.min_pos_std_m),
             s.v_acc_m.unwrap_or(o.default_v_acc_m).max(o.min_pos_std_m),
-            s.vel_acc_mps.unwrap_or(o.default_vel_acc_mps).max(o.min_vel_std_mps),
+            s.vel_acc_mps
+                .unwrap_or(o.default_vel_acc_mps)
+                .max(o.min_vel_std_mps),
         )
     }
 
     /// Time of validity of a fix, µs.
     pub fn validity_us(&self, s: &GpsSample) -> u64 {
-        s.time_us.saturating_sub((self.opts.delay_ms * 1000.0) as u64)
+        s.time_us
+            .saturating_sub((self.opts.delay_ms * 1000.0) as u64)
     }
 
     pub fn on_sample(&mut self, core: &mut Core, s: &GpsSample) -> GpsEvent {
@@ -195,11 +198,14 @@ impl GpsAid {
         };
         let z = frame.to_ned(&fix);
         let t_valid = self.validity_us(s);
-        let past = core.history.at(t_valid).unwrap_or(crate::estimator::history::PastState {
-            time_us: core.time_us,
-            vel_ned_mps: core.x.vel_ned_mps,
-            pos_ned_m: core.x.pos_ned_m,
-        });
+        let past = core
+            .history
+            .at(t_valid)
+            .unwrap_or(crate::estimator::history::PastState {
+                time_us: core.time_us,
+                vel_ned_mps: core.x.vel_ned_mps,
+                pos_ned_m: core.x.pos_ned_m,
+            });
         let (sh, sv, svel) = self.sigmas(s);
         let predicted = predict_gps_position(&past.pos_ned_m, &core.x);
         // The correlated part of the error is carried by the GPS error
@@ -217,7 +223,11 @@ impl GpsAid {
         };
         let vel_outcome = if s.vel_valid {
             let past = core.history.at(t_valid).unwrap_or(past);
-            let m = gps_velocity_measurement(&Vector2::new(s.vel_n_mps, s.vel_e_mps), &past.vel_ned_mps, svel);
+            let m = gps_velocity_measurement(
+                &Vector2::new(s.vel_n_mps, s.vel_e_mps),
+                &past.vel_ned_mps,
+                svel,
+            );
             Some(core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us))
         } else {
             None
@@ -284,6 +294,11 @@ mod tests {
         let m = gps_position_measurement(&z, &predict_gps_position(&x.pos_ned_m, &x), 1.0, 2.0);
         check(&x, |x| predict_gps_position(&x.pos_ned_m, x), &m.h, 1e-6);
         let m = gps_velocity_measurement(&Vector2::new(1.0, 2.0), &x.vel_ned_mps, 0.3);
-        check(&x, |x| Vector2::new(x.vel_ned_mps.x, x.vel_ned_mps.y), &m.h, 1e-6);
+        check(
+            &x,
+            |x| Vector2::new(x.vel_ned_mps.x, x.vel_ned_mps.y),
+            &m.h,
+            1e-6,
+        );
     }
 }

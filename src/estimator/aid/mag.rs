@@ -55,7 +55,12 @@ pub fn yaw_jacobian(x: &Nominal) -> Vector3<f64> {
 
 /// Heading measured by the magnetometer: level the bias-corrected field with
 /// the estimated roll and pitch, `ψ = D − atan2(m_level,y, m_level,x)`.
-pub fn mag_heading(m_b_corrected: &Vector3<f64>, roll: f64, pitch: f64, declination_rad: f64) -> f64 {
+pub fn mag_heading(
+    m_b_corrected: &Vector3<f64>,
+    roll: f64,
+    pitch: f64,
+    declination_rad: f64,
+) -> f64 {
     let level = nalgebra::Rotation3::from_euler_angles(roll, pitch, 0.0) * m_b_corrected;
     wrap_pi(declination_rad - level.y.atan2(level.x))
 }
@@ -210,6 +215,10 @@ mod tests {
         let q = nalgebra::UnitQuaternion::from_euler_angles(0.1, -0.05, 30f64.to_radians());
         let m_b = q.inverse_transform_vector(&m_n);
         let psi = mag_heading(&m_b, 0.1, -0.05, d);
-        assert!((psi - 30f64.to_radians()).abs() < 1e-9, "{}", psi.to_degrees());
+        assert!(
+            (psi - 30f64.to_radians()).abs() < 1e-9,
+            "{}",
+            psi.to_degrees()
+        );
     }
 }

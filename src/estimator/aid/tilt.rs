@@ -76,7 +76,12 @@ impl TiltAid {
             return None;
         }
         self.last_us = Some(time_us);
-        let m = tilt_measurement(mean_accel, &core.x, &core.gravity_n, self.opts.noise_mps2 * sigma_scale);
+        let m = tilt_measurement(
+            mean_accel,
+            &core.x,
+            &core.gravity_n,
+            self.opts.noise_mps2 * sigma_scale,
+        );
         Some(core.fuse(&m, &self.gate, &[], &mut self.status, time_us))
     }
 }

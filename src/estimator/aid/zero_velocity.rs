@@ -75,7 +75,12 @@ impl ZeroVelocityAid {
     }
 
     /// Fuse at `rate_hz` while at rest. `mean_gyro` is the rest window's mean.
-    pub fn on_rest(&mut self, core: &mut Core, time_us: u64, mean_gyro: &Vector3<f64>) -> Option<Outcome> {
+    pub fn on_rest(
+        &mut self,
+        core: &mut Core,
+        time_us: u64,
+        mean_gyro: &Vector3<f64>,
+    ) -> Option<Outcome> {
         if !self.opts.enabled {
             return None;
         }
@@ -88,7 +93,12 @@ impl ZeroVelocityAid {
         self.last_us = Some(time_us);
         let m = zero_velocity_measurement(&core.x, self.opts.velocity_noise_mps);
         let o = core.fuse(&m, &self.gate, &[], &mut self.velocity, time_us);
-        let m = zero_rate_measurement(mean_gyro, &core.x, &core.earth_rate_n, self.opts.angular_rate_noise_radps);
+        let m = zero_rate_measurement(
+            mean_gyro,
+            &core.x,
+            &core.earth_rate_n,
+            self.opts.angular_rate_noise_radps,
+        );
         core.fuse(&m, &self.gate, &[], &mut self.angular_rate, time_us);
         Some(o)
     }

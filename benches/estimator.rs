@@ -1,0 +1,188 @@
+//! Estimator speed: one prediction step, each measurement update, and the
+//! estimator's throughput on a synthetic 200 Hz stream (IMU + mag 50 Hz +
+//! baro 20 Hz + GPS 5 Hz). Run: `cargo bench --bench estimator`.
+//! (End-to-end replay throughput, tlog bytes to estimates, is in `benches/replay.rs`.)
+
+use divan::{Bencher, black_box};
+use mavnav::config::Config;
+use mavnav::estimator::aid::baro::baro_measurement;
+use mavnav::estimator::aid::gps::gps_position_measurement;
+use mavnav::estimator::aid::mag::mag_3d_measurement;
+use mavnav::estimator::predict::{CovAccumulator, Discretization, propagate_covariance};
+use mavnav::estimator::state::{Cov, StateMask};
+use mavnav::estimator::update::{AidStatus, Gate, fuse};
+use mavnav::estimator::{Estimator, process_noise};
+use mavnav::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
+use nalgebra::{Matrix3, Vector3};
+
+fn main() {
+    divan::main();
+}
+
+fn stream(n_imu: u64) -> Vec<Sample> {
+    let mut out = Vec::with_capacity(n_imu as usize * 13 / 10);
+    let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut noise = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for k in 1..=n_imu {
+        let t = k * 5000;
+        out.push(Sample::Imu(ImuSample {
+            time_us: t,
+            accel_mps2: Vector3::new(0.01 * noise(), 0.01 * noise(), -9.806 + 0.01 * noise()),
+            gyro_radps: Vector3::new(0.01 + 1e-3 * noise(), 1e-3 * noise(), 1e-3 * noise()),
+            temperature_c: None,
+        }));
+        if k % 4 == 0 {
+            out.push(Sample::Mag(MagSample {
+                time_us: t,
+                field_gauss: Vector3::new(0.21, 0.01, 0.43),
+            }));
+        }
+        if k % 10 == 0 {
+            out.push(Sample::Baro(BaroSample {
+                time_us: t,
+                pressure_pa: 95_000.0 + noise(),
+                temperature_c: None,
+            }));
+        }
+        if k % 40 == 0 {
+            out.push(Sample::Gps(GpsSample {
+                time_us: t,
+                lat_deg: 47.4 + 1e-6 * noise(),
+                lon_deg: 8.5 + 1e-6 * noise(),
+                alt_msl_m: 488.0 + noise(),
+                vel_n_mps: 0.05 * noise(),
+                vel_e_mps: 0.05 * noise(),
+                vel_valid: true,
+                h_acc_m: Some(0.8),
+                v_acc_m: Some(1.2),
+                vel_acc_mps: Some(0.2),
+                fix_type: 3,
+                satellites: Some(12),
+            }));
+        }
+    }
+    out
+}
+
+/// Estimator throughput; divan's counter reports IMU samples per second.
+#[divan::bench(sample_count = 10)]
+fn estimator_throughput_200hz(b: Bencher) {
+    let samples = stream(60 * 200);
+    let opts = Config::embedded_default().estimator_options();
+    b.counter(divan::counter::ItemsCount::new(60 * 200usize))
+        .bench(|| {
+            let mut est = Estimator::new(&opts);
+            let mut n = 0u64;
+            for s in &samples {
+                if est.process(s).is_some() {
+                    n += 1;
+                }
+            }
+            black_box(n)
+        });
+}
+
+fn covariance() -> Cov {
+    let mut p = Cov::identity() * 0.01;
+    p[(0, 9)] = 1e-4;
+    p[(9, 0)] = 1e-4;
+    p
+}
+
+fn accumulator() -> CovAccumulator {
+    let mut acc = CovAccumulator::default();
+    let r = Matrix3::identity();
+    for _ in 0..2 {
+        acc.add(&r, &Vector3::new(0.1, 0.0, -9.8), 0.005);
+    }
+    acc
+}
+
+#[divan::bench]
+fn covariance_step_first_order(b: Bencher) {
+    let noise = process_noise(&Config::embedded_default().estimator_options());
+    b.bench(|| {
+        let mut p = covariance();
+        let mut acc = accumulator();
+        propagate_covariance(&mut p, &mut acc, &noise, Discretization::FirstOrder);
+        black_box(p)
+    });
+}
+
+#[divan::bench]
+fn covariance_step_exact_van_loan(b: Bencher) {
+    let noise = process_noise(&Config::embedded_default().estimator_options());
+    b.bench(|| {
+        let mut p = covariance();
+        let mut acc = accumulator();
+        propagate_covariance(&mut p, &mut acc, &noise, Discretization::Exact);
+        black_box(p)
+    });
+}
+
+#[divan::bench]
+fn update_gps_position_3d(b: Bencher) {
+    let m = gps_position_measurement(&Vector3::new(0.3, -0.2, 0.1), &Vector3::zeros(), 0.5, 0.8);
+    let gate = Gate::from_sigma(5.0);
+    b.bench(|| {
+        let mut p = covariance();
+        let mut st = AidStatus::new("gps");
+        black_box(fuse(
+            &mut p,
+            &m,
+            &gate,
+            &StateMask::all(),
+            &[0.0; 25],
+            &mut st,
+            0,
+        ))
+    });
+}
+
+#[divan::bench]
+fn update_baro_1d(b: Bencher) {
+    let x = Default::default();
+    let m = baro_measurement(500.0, &x, 499.5, 0.5);
+    let gate = Gate::from_sigma(5.0);
+    b.bench(|| {
+        let mut p = covariance();
+        let mut st = AidStatus::new("baro");
+        black_box(fuse(
+            &mut p,
+            &m,
+            &gate,
+            &StateMask::all(),
+            &[0.0; 25],
+            &mut st,
+            0,
+        ))
+    });
+}
+
+#[divan::bench]
+fn update_mag_3d(b: Bencher) {
+    let x = mavnav::estimator::state::Nominal {
+        mag_earth_ned_gauss: Vector3::new(0.21, 0.01, 0.43),
+        ..Default::default()
+    };
+    let m = mag_3d_measurement(&Vector3::new(0.2, 0.02, 0.44), &x, 0.01);
+    let gate = Gate::from_sigma(5.0);
+    b.bench(|| {
+        let mut p = covariance();
+        let mut st = AidStatus::new("mag");
+        black_box(fuse(
+            &mut p,
+            &m,
+            &gate,
+            &StateMask::all(),
+            &[0.0; 25],
+            &mut st,
+            0,
+        ))
+    });
+}
