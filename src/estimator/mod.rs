@@ -419,7 +419,12 @@ impl Estimator {
             && s.time_us.saturating_sub(g.time_us) < 500_000
             && self.gps.ready(&g)
         {
-            self.air_start(s, &g);
+            self.air_start(s, Some(&g));
+        } else if waited >= 2.0 * self.opts.align.air_start_after_s {
+            // Never at rest and no usable GPS (a bench log handled by hand,
+            // a GPS-less vehicle started in the air): attitude from the
+            // accelerometer and magnetometer, velocity unknown.
+            self.air_start(s, None);
         }
     }
 
@@ -470,7 +475,7 @@ impl Estimator {
     /// Start in the air: tilt from the mean specific force (assumes low
     /// acceleration), heading from the magnetometer or else the GPS course,
     /// velocity and position from GPS, all with wide uncertainties.
-    fn air_start(&mut self, s: &ImuSample, g: &GpsSample) {
+    fn air_start(&mut self, s: &ImuSample, gps: Option<&GpsSample>) {
         let f = self
             .rest
             .stats()
@@ -478,8 +483,11 @@ impl Estimator {
             .unwrap_or(s.accel_mps2);
         let roll = (-f.y).atan2(-f.z);
         let pitch = f.x.atan2((f.y * f.y + f.z * f.z).sqrt());
-        let course = g.vel_e_mps.atan2(g.vel_n_mps);
-        let speed = g.vel_n_mps.hypot(g.vel_e_mps);
+        let (vel_n, vel_e) = gps
+            .map(|g| (g.vel_n_mps, g.vel_e_mps))
+            .unwrap_or((0.0, 0.0));
+        let course = vel_e.atan2(vel_n);
+        let speed = vel_n.hypot(vel_e);
         let declination = self.mag.declination_rad();
         let (yaw, yaw_std) = match (self.opts.mag.enabled, self.last_mag) {
             (true, Some(m)) => (
@@ -493,25 +501,30 @@ impl Estimator {
         let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
         let x = &mut self.core.x;
         x.q_nb = q;
-        x.vel_ned_mps = Vector3::new(g.vel_n_mps, g.vel_e_mps, 0.0);
+        x.vel_ned_mps = Vector3::new(vel_n, vel_e, 0.0);
         x.pos_ned_m = Vector3::zeros();
         x.gyro_bias_radps = Vector3::zeros();
         x.accel_bias_mps2 = Vector3::zeros();
         self.init_mag_states(&q);
         let o = &self.opts;
         let tilt_std = o.align.air_start_tilt_std_deg.to_radians();
-        let (sh, _, svel) = self.gps.sigmas(g);
-        self.init_covariance(
-            tilt_std,
-            yaw_std,
-            svel.max(1.0),
-            sh,
-            o.imu.gyro_turn_on_bias_max / 3.0,
-        );
+        let bg_std = o.imu.gyro_turn_on_bias_max / 3.0;
+        let (sh, svel) = match gps {
+            Some(g) => {
+                let (sh, _, svel) = self.gps.sigmas(g);
+                (sh, svel.max(1.0))
+            }
+            None => (10.0, 2.0),
+        };
+        self.init_covariance(tilt_std, yaw_std, svel, sh, bg_std);
         self.core.history.clear();
         self.core.time_us = s.time_us;
-        self.set_origin(Geodetic::from_deg(g.lat_deg, g.lon_deg, g.alt_msl_m), g);
-        self.mode = NavMode::Navigating;
+        if let Some(g) = gps {
+            self.set_origin(Geodetic::from_deg(g.lat_deg, g.lon_deg, g.alt_msl_m), g);
+            self.mode = NavMode::Navigating;
+        } else {
+            self.mode = NavMode::DeadReckoning;
+        }
         self.align_started_us = Some(s.time_us);
         info!(
             t_s = s.time_us as f64 * 1e-6,
