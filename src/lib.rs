@@ -10,3 +10,4 @@ pub mod config;
 pub mod estimator;
 pub mod output;
 pub mod sample;
+pub mod timesync;

@@ -48,6 +48,8 @@ pub struct Estimate {
     pub accel_bias_mps2: Vector3<f64>,
     /// Bias-corrected body rate, body FRD, rad/s.
     pub angular_rate_body_radps: Vector3<f64>,
+    /// 1σ of the gyro bias, body, rad/s (the uncertainty of the corrected body rate).
+    pub gyro_bias_std_radps: Vector3<f64>,
     pub pos_std_ned_m: Vector3<f64>,
     pub vel_std_ned_mps: Vector3<f64>,
     /// 1σ of roll, pitch, yaw, rad (small-tilt approximation of the

@@ -739,6 +739,7 @@ impl Estimator {
             gyro_bias_radps: x.gyro_bias_radps,
             accel_bias_mps2: x.accel_bias_mps2,
             angular_rate_body_radps: s.gyro_radps - x.gyro_bias_radps,
+            gyro_bias_std_radps: diag_sqrt(BG),
             pos_std_ned_m: diag_sqrt(POS),
             vel_std_ned_mps: diag_sqrt(VEL),
             att_std_rpy_rad: self.att_std_rpy(),
