@@ -18,7 +18,9 @@ pub const ARDUPILOT_TOML: &str = include_str!("../config/ardupilot.toml");
 /// Errors that name the file, the key and what is allowed.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read config file {path}: {source} (check the path, or omit --config to use the embedded default)")]
+    #[error(
+        "cannot read config file {path}: {source} (check the path, or omit --config to use the embedded default)"
+    )]
     Io {
         path: String,
         source: std::io::Error,
@@ -57,6 +59,9 @@ pub struct DecodeConfig {
     /// ArduPilot fills RAW_IMU with the same units as SCALED_IMU (mg, mrad/s,
     /// mgauss); accept it as such only when this is true.
     pub raw_imu_is_scaled: bool,
+    /// Where the static pressure comes from: "auto" (SCALED_PRESSURE* if
+    /// present, else HIGHRES_IMU abs_pressure), "scaled_pressure", "highres_imu".
+    pub baro_source: String,
     /// Which barometer: 0 = SCALED_PRESSURE (or HIGHRES_IMU abs_pressure),
     /// 1 = SCALED_PRESSURE2, 2 = SCALED_PRESSURE3.
     pub baro_instance: u8,
@@ -104,7 +109,9 @@ impl Config {
     pub fn load(path: Option<&Path>) -> Result<Config, ConfigError> {
         match path {
             None => Ok(Config::embedded_default()),
-            Some(p) if p.as_os_str() == "px4" => Config::from_overrides(PX4_TOML, "config/px4.toml"),
+            Some(p) if p.as_os_str() == "px4" => {
+                Config::from_overrides(PX4_TOML, "config/px4.toml")
+            }
             Some(p) if p.as_os_str() == "ardupilot" => {
                 Config::from_overrides(ARDUPILOT_TOML, "config/ardupilot.toml")
             }
@@ -132,10 +139,32 @@ impl Config {
             &d.imu_source,
             &["auto", "highres_imu", "scaled_imu", "raw_imu"],
         )?;
+        if d.imu_source == "raw_imu" && !d.raw_imu_is_scaled {
+            return Err(v.range(
+                "decode.imu_source",
+                "\"raw_imu\"".to_string(),
+                "\"raw_imu\" only with decode.raw_imu_is_scaled = true (RAW_IMU units depend on the sensor)".to_string(),
+            ));
+        }
+        v.one_of(
+            "decode.baro_source",
+            &d.baro_source,
+            &["auto", "scaled_pressure", "highres_imu"],
+        )?;
         v.int("decode.baro_instance", d.baro_instance as i64, 0, 2)?;
         v.int("decode.gps_instance", d.gps_instance as i64, 0, 1)?;
-        v.int("decode.reorder_window_ms", d.reorder_window_ms as i64, 0, 2000)?;
-        v.int("decode.reboot_jump_ms", d.reboot_jump_ms as i64, 100, 60_000)?;
+        v.int(
+            "decode.reorder_window_ms",
+            d.reorder_window_ms as i64,
+            0,
+            2000,
+        )?;
+        v.int(
+            "decode.reboot_jump_ms",
+            d.reboot_jump_ms as i64,
+            100,
+            60_000,
+        )?;
         Ok(())
     }
 }
@@ -164,6 +193,7 @@ impl Validator<'_> {
         Ok(())
     }
 
+    #[allow(dead_code)] // for float keys (estimator config)
     /// `lo < value <= hi` style checks for physical quantities; bounds inclusive.
     pub fn float(&mut self, key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
         if !value.is_finite() || value < lo || value > hi {

@@ -4,7 +4,15 @@
 //! bytes (`link`, `tlog`) → MAVLink frames (`frame`) → typed SI samples
 //! (`decode`, [`sample`]) → time-ordered buffer (`timeline`) → estimator
 //! (`estimator`, which knows nothing of MAVLink) → estimate → outgoing MAVLink
-//! or CSV (`output`).
+//! or CSV (`output`). `pipeline` is the one path shared by live runs and replay.
 
+pub mod cli;
 pub mod config;
+pub mod decode;
+pub mod frame;
+pub mod link;
+pub mod output;
+pub mod pipeline;
 pub mod sample;
+pub mod timeline;
+pub mod tlog;

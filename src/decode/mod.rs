@@ -1,0 +1,714 @@
+//! MAVLink messages → typed SI samples, in one place, at the edge.
+//!
+//! The [`Decoder`] owns everything that needs state across messages:
+//! - which system is the autopilot (`decode.sysid`, or the first autopilot
+//!   HEARTBEAT: `autopilot != MAV_AUTOPILOT_INVALID` and `type != MAV_TYPE_GCS`;
+//!   a sensor message before any heartbeat locks its sender provisionally,
+//!   so no data is lost while waiting for the 1 Hz heartbeat). Frames of other
+//!   systems are counted and ignored;
+//! - the clocks (`clock`): UNIX↔boot from SYSTEM_TIME, arrival↔boot;
+//! - which source each sensor comes from. One IMU instance and one message
+//!   family, never mixed: `auto` locks onto the first family that delivers and
+//!   only ever moves up in preference (HIGHRES_IMU > SCALED_IMU* > RAW_IMU;
+//!   SCALED_PRESSURE* > HIGHRES_IMU abs_pressure; ATTITUDE_QUATERNION >
+//!   ATTITUDE), logged. The magnetometer follows the IMU family;
+//! - stale copies: a mag (or HIGHRES baro) reading bit-identical to the
+//!   previous one of the same message is a held value, not a new sample
+//!   (ArduPilot flags `fields_updated = 0x1FFF` on every HIGHRES_IMU, and
+//!   SCALED_IMU carries whatever the compass last gave);
+//! - the same GPS fix sent twice (same `time_usec`): the copy is dropped.
+//!
+//! NaN/inf/out-of-range fields reject that sample: counted per message and
+//! field, logged once per message type with the byte offset.
+
+pub mod autopilot;
+pub mod baro;
+pub mod clock;
+pub mod gps;
+pub mod imu;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+
+use mavlink::MessageData;
+use mavlink::dialects::common::*;
+use nalgebra::Vector3;
+
+use crate::config::DecodeConfig;
+use crate::frame::{Frame, message_name};
+use crate::sample::{AutopilotEstimate, Sample};
+use clock::{Clock, GpsTimeSource};
+use imu::IntImu;
+
+/// Why a field made a sample invalid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Rejected {
+    pub field: &'static str,
+    pub why: &'static str,
+}
+
+impl fmt::Display for Rejected {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} {}", self.field, self.why)
+    }
+}
+
+/// Every component finite and within ±`limit`.
+pub(crate) fn check_vec(field: &'static str, v: &Vector3<f64>, limit: f64) -> Result<(), Rejected> {
+    if !v.iter().all(|x| x.is_finite()) {
+        return Err(Rejected {
+            field,
+            why: "not finite",
+        });
+    }
+    if v.iter().any(|x| x.abs() > limit) {
+        return Err(Rejected {
+            field,
+            why: "out of range",
+        });
+    }
+    Ok(())
+}
+
+/// Finite and within `lo..=hi`.
+pub(crate) fn check_range(field: &'static str, x: f64, lo: f64, hi: f64) -> Result<(), Rejected> {
+    if !x.is_finite() {
+        Err(Rejected {
+            field,
+            why: "not finite",
+        })
+    } else if x < lo || x > hi {
+        Err(Rejected {
+            field,
+            why: "out of range",
+        })
+    } else {
+        Ok(())
+    }
+}
+
+/// What the decoder produces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Decoded {
+    Sample(Sample),
+    Autopilot(AutopilotEstimate),
+}
+
+/// Counters, all in deterministic (sorted) order.
+#[derive(Debug, Clone, Default)]
+pub struct DecodeStats {
+    /// Valid frames per message id (all systems), with the message name.
+    pub messages: BTreeMap<u32, (&'static str, u64)>,
+    /// Frames from systems other than the autopilot, per sysid.
+    pub other_systems: BTreeMap<u8, u64>,
+    /// Frames of messages we decode, dropped before any autopilot was seen.
+    pub before_autopilot: u64,
+    /// Frames whose payload did not parse (e.g. an enum value out of range).
+    pub parse_errors: BTreeMap<&'static str, u64>,
+    /// Samples rejected for a bad field: (message, reason) → count.
+    pub rejected: BTreeMap<(&'static str, Rejected), u64>,
+    /// Messages deliberately not used: (message, why) → count.
+    pub ignored: BTreeMap<(&'static str, &'static str), u64>,
+    /// How GPS times were put on the boot clock.
+    pub gps_time: BTreeMap<GpsTimeSource, u64>,
+    pub autopilot_sysid: Option<u8>,
+    /// The IMU message family in use at the end.
+    pub imu_source: Option<&'static str>,
+    pub unix_resyncs: u64,
+}
+
+/// Source preference: a higher variant wins over a lower one in `auto`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum ImuFamily {
+    Raw,
+    Scaled,
+    Highres,
+}
+
+impl ImuFamily {
+    fn name(self) -> &'static str {
+        match self {
+            ImuFamily::Raw => "RAW_IMU",
+            ImuFamily::Scaled => "SCALED_IMU*",
+            ImuFamily::Highres => "HIGHRES_IMU",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum BaroFamily {
+    Highres,
+    Scaled,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum AttFamily {
+    Euler,
+    Quaternion,
+}
+
+/// "Use one source, never mix": fixed by config, or auto (moves up only).
+#[derive(Debug, Clone)]
+struct SourceLock<T> {
+    what: &'static str,
+    fixed: Option<T>,
+    current: Option<T>,
+}
+
+impl<T: Ord + Copy + fmt::Debug> SourceLock<T> {
+    fn new(what: &'static str, fixed: Option<T>) -> Self {
+        SourceLock {
+            what,
+            fixed,
+            current: fixed,
+        }
+    }
+
+    fn admit(&mut self, f: T) -> bool {
+        if let Some(x) = self.fixed {
+            return x == f;
+        }
+        match self.current {
+            Some(c) if c == f => true,
+            Some(c) if f < c => false,
+            Some(c) => {
+                tracing::warn!(
+                    "{}: switching from {c:?} to the preferred {f:?}; samples before this came from {c:?}",
+                    self.what
+                );
+                self.current = Some(f);
+                true
+            }
+            None => {
+                tracing::info!("{}: using {f:?}", self.what);
+                self.current = Some(f);
+                true
+            }
+        }
+    }
+}
+
+/// Messages this decoder reads (everything else is only counted).
+fn is_decoded(id: u32) -> bool {
+    matches!(
+        id,
+        HEARTBEAT_DATA::ID
+            | SYSTEM_TIME_DATA::ID
+            | HIGHRES_IMU_DATA::ID
+            | SCALED_IMU_DATA::ID
+            | SCALED_IMU2_DATA::ID
+            | SCALED_IMU3_DATA::ID
+            | RAW_IMU_DATA::ID
+            | SCALED_PRESSURE_DATA::ID
+            | SCALED_PRESSURE2_DATA::ID
+            | SCALED_PRESSURE3_DATA::ID
+            | GPS_RAW_INT_DATA::ID
+            | GPS2_RAW_DATA::ID
+            | ATTITUDE_DATA::ID
+            | ATTITUDE_QUATERNION_DATA::ID
+            | LOCAL_POSITION_NED_DATA::ID
+            | GPS_GLOBAL_ORIGIN_DATA::ID
+    )
+}
+
+const MAV_AUTOPILOT_INVALID: u8 = 8;
+const MAV_TYPE_GCS: u8 = 6;
+
+/// HEARTBEAT from an autopilot? Read from the raw payload (custom_mode u32,
+/// type u8, autopilot u8, …) so an enum value newer than our dialect still works.
+fn is_autopilot_heartbeat(frame: &Frame) -> bool {
+    let p = frame.payload();
+    let byte = |i: usize| p.get(i).copied().unwrap_or(0); // MAVLink 2 trims trailing zeros
+    frame.msgid == HEARTBEAT_DATA::ID && byte(5) != MAV_AUTOPILOT_INVALID && byte(4) != MAV_TYPE_GCS
+}
+
+/// Where a frame came from, for log lines.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FrameOrigin {
+    /// Arrival time (tlog record time or wall clock), UNIX µs.
+    pub arrival_unix_us: Option<u64>,
+    /// Byte offset in the file, when reading one.
+    pub offset: Option<u64>,
+}
+
+impl fmt::Display for FrameOrigin {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.offset {
+            Some(o) => write!(f, "at byte offset {o}"),
+            None => write!(f, "on the link"),
+        }
+    }
+}
+
+/// The stateful decoder. See the module docs.
+pub struct Decoder {
+    cfg: DecodeConfig,
+    sysid: Option<u8>,
+    sysid_provisional: bool,
+    clock: Clock,
+    imu_lock: SourceLock<ImuFamily>,
+    baro_lock: SourceLock<BaroFamily>,
+    att_lock: SourceLock<AttFamily>,
+    last_highres_mag: Option<[u32; 3]>,
+    last_highres_baro: Option<u32>,
+    last_int_mag: Option<[i16; 3]>,
+    last_gps_time_usec: Option<u64>,
+    logged: BTreeSet<&'static str>,
+    stats: DecodeStats,
+}
+
+impl Decoder {
+    pub fn new(cfg: &DecodeConfig) -> Decoder {
+        let imu_fixed = match cfg.imu_source.as_str() {
+            "highres_imu" => Some(ImuFamily::Highres),
+            "scaled_imu" => Some(ImuFamily::Scaled),
+            "raw_imu" => Some(ImuFamily::Raw),
+            _ => None,
+        };
+        let baro_fixed = match cfg.baro_source.as_str() {
+            "highres_imu" => Some(BaroFamily::Highres),
+            "scaled_pressure" => Some(BaroFamily::Scaled),
+            _ => None,
+        };
+        Decoder {
+            cfg: cfg.clone(),
+            sysid: (cfg.sysid != 0).then_some(cfg.sysid),
+            sysid_provisional: false,
+            clock: Clock::default(),
+            imu_lock: SourceLock::new("IMU source", imu_fixed),
+            baro_lock: SourceLock::new("barometer source", baro_fixed),
+            att_lock: SourceLock::new("autopilot attitude source", None),
+            last_highres_mag: None,
+            last_highres_baro: None,
+            last_int_mag: None,
+            last_gps_time_usec: None,
+            logged: BTreeSet::new(),
+            stats: DecodeStats {
+                autopilot_sysid: (cfg.sysid != 0).then_some(cfg.sysid),
+                ..Default::default()
+            },
+        }
+    }
+
+    pub fn stats(&self) -> &DecodeStats {
+        &self.stats
+    }
+
+    /// The clock mappings (for consumers that need UNIX ↔ boot).
+    pub fn clock(&self) -> &Clock {
+        &self.clock
+    }
+
+    /// Forget per-boot state after an autopilot reboot (clock offsets and
+    /// stale-copy memory); the source locks and sysid stay.
+    pub fn reboot(&mut self) {
+        self.clock.reset();
+        self.last_highres_mag = None;
+        self.last_highres_baro = None;
+        self.last_int_mag = None;
+        self.last_gps_time_usec = None;
+    }
+
+    /// Decode one CRC-checked frame; samples and estimates go to `out`.
+    pub fn decode(&mut self, frame: &Frame, origin: FrameOrigin, out: &mut impl FnMut(Decoded)) {
+        let name = self.count(frame.msgid);
+        if !self.accept_system(frame, name, origin) || !is_decoded(frame.msgid) {
+            return;
+        }
+        let msg = match frame.parse() {
+            Ok(m) => m,
+            Err(e) => {
+                *self.stats.parse_errors.entry(name).or_insert(0) += 1;
+                self.log_once(name, || format!("{name} {origin} does not parse ({e}); counted and skipped, further ones not logged"));
+                return;
+            }
+        };
+        let a = origin.arrival_unix_us;
+        match msg {
+            MavMessage::SYSTEM_TIME(m) => {
+                self.clock.system_time(m.time_unix_usec, m.time_boot_ms, a);
+                self.stats.unix_resyncs = self.clock.unix_resyncs;
+            }
+            MavMessage::HIGHRES_IMU(m) => self.highres(&m, name, origin, out),
+            MavMessage::SCALED_IMU(m) => {
+                let i = int_imu(
+                    m.time_boot_ms,
+                    [m.xacc, m.yacc, m.zacc],
+                    [m.xgyro, m.ygyro, m.zgyro],
+                    [m.xmag, m.ymag, m.zmag],
+                    m.temperature,
+                );
+                self.int_imu(0, ImuFamily::Scaled, &i, name, a, out)
+            }
+            MavMessage::SCALED_IMU2(m) => {
+                let i = int_imu(
+                    m.time_boot_ms,
+                    [m.xacc, m.yacc, m.zacc],
+                    [m.xgyro, m.ygyro, m.zgyro],
+                    [m.xmag, m.ymag, m.zmag],
+                    m.temperature,
+                );
+                self.int_imu(1, ImuFamily::Scaled, &i, name, a, out)
+            }
+            MavMessage::SCALED_IMU3(m) => {
+                let i = int_imu(
+                    m.time_boot_ms,
+                    [m.xacc, m.yacc, m.zacc],
+                    [m.xgyro, m.ygyro, m.zgyro],
+                    [m.xmag, m.ymag, m.zmag],
+                    m.temperature,
+                );
+                self.int_imu(2, ImuFamily::Scaled, &i, name, a, out)
+            }
+            MavMessage::RAW_IMU(m) => {
+                if !self.cfg.raw_imu_is_scaled {
+                    self.ignore(name, "decode.raw_imu_is_scaled = false");
+                    self.log_once("RAW_IMU units", || {
+                        "RAW_IMU ignored: its units depend on the sensor. ArduPilot fills it like SCALED_IMU (mg, mrad/s, mgauss): set decode.raw_imu_is_scaled = true (config/ardupilot.toml does) to use it".to_string()
+                    });
+                    return;
+                }
+                let i = IntImu {
+                    time_us: m.time_usec,
+                    acc: [m.xacc, m.yacc, m.zacc],
+                    gyro: [m.xgyro, m.ygyro, m.zgyro],
+                    mag: [m.xmag, m.ymag, m.zmag],
+                    temperature_cdeg: m.temperature,
+                };
+                self.int_imu(m.id, ImuFamily::Raw, &i, name, a, out)
+            }
+            MavMessage::SCALED_PRESSURE(m) => self.pressure(
+                0,
+                m.time_boot_ms,
+                m.press_abs,
+                m.temperature,
+                name,
+                origin,
+                out,
+            ),
+            MavMessage::SCALED_PRESSURE2(m) => self.pressure(
+                1,
+                m.time_boot_ms,
+                m.press_abs,
+                m.temperature,
+                name,
+                origin,
+                out,
+            ),
+            MavMessage::SCALED_PRESSURE3(m) => self.pressure(
+                2,
+                m.time_boot_ms,
+                m.press_abs,
+                m.temperature,
+                name,
+                origin,
+                out,
+            ),
+            MavMessage::GPS_RAW_INT(m) => {
+                let g = gps::RawGps {
+                    lat_e7: m.lat,
+                    lon_e7: m.lon,
+                    alt_mm: m.alt,
+                    vel_cms: m.vel,
+                    cog_cdeg: m.cog,
+                    fix_type: m.fix_type as u8,
+                    satellites: m.satellites_visible,
+                    h_acc_mm: m.h_acc,
+                    v_acc_mm: m.v_acc,
+                    vel_acc_mmps: m.vel_acc,
+                };
+                self.gps(0, m.time_usec, &g, name, origin, out)
+            }
+            MavMessage::GPS2_RAW(m) => {
+                let g = gps::RawGps {
+                    lat_e7: m.lat,
+                    lon_e7: m.lon,
+                    alt_mm: m.alt,
+                    vel_cms: m.vel,
+                    cog_cdeg: m.cog,
+                    fix_type: m.fix_type as u8,
+                    satellites: m.satellites_visible,
+                    h_acc_mm: m.h_acc,
+                    v_acc_mm: m.v_acc,
+                    vel_acc_mmps: m.vel_acc,
+                };
+                self.gps(1, m.time_usec, &g, name, origin, out)
+            }
+            MavMessage::ATTITUDE(m) => {
+                self.clock.saw_boot_time(m.time_boot_ms as u64 * 1000, a);
+                if self.att_lock.admit(AttFamily::Euler) {
+                    self.emit_estimate(autopilot::from_attitude(&m), name, origin, out);
+                } else {
+                    self.ignore(name, "ATTITUDE_QUATERNION in use");
+                }
+            }
+            MavMessage::ATTITUDE_QUATERNION(m) => {
+                self.clock.saw_boot_time(m.time_boot_ms as u64 * 1000, a);
+                if self.att_lock.admit(AttFamily::Quaternion) {
+                    self.emit_estimate(autopilot::from_attitude_quaternion(&m), name, origin, out);
+                }
+            }
+            MavMessage::LOCAL_POSITION_NED(m) => {
+                self.clock.saw_boot_time(m.time_boot_ms as u64 * 1000, a);
+                self.emit_estimate(autopilot::from_local_position(&m), name, origin, out);
+            }
+            MavMessage::GPS_GLOBAL_ORIGIN(m) => {
+                self.emit_estimate(autopilot::from_origin(&m), name, origin, out)
+            }
+            _ => {} // HEARTBEAT: handled by accept_system
+        }
+    }
+
+    /// Count a valid frame by message id; returns its name.
+    fn count(&mut self, msgid: u32) -> &'static str {
+        let e = self
+            .stats
+            .messages
+            .entry(msgid)
+            .or_insert_with(|| (message_name(msgid).unwrap_or("UNKNOWN"), 0));
+        e.1 += 1;
+        e.0
+    }
+
+    /// The sysid filter (see module docs).
+    fn accept_system(&mut self, frame: &Frame, name: &'static str, origin: FrameOrigin) -> bool {
+        let autopilot_hb = is_autopilot_heartbeat(frame);
+        match self.sysid {
+            Some(id) if id == frame.sysid => {
+                if autopilot_hb && self.sysid_provisional {
+                    self.sysid_provisional = false;
+                    tracing::info!("autopilot system id {id} confirmed by its HEARTBEAT {origin}");
+                }
+                true
+            }
+            Some(id) if autopilot_hb && self.sysid_provisional => {
+                tracing::warn!(
+                    "autopilot HEARTBEAT from system {} {origin}: switching from system {id}, which sent sensor data before any heartbeat",
+                    frame.sysid
+                );
+                self.lock_sysid(frame.sysid, false);
+                true
+            }
+            Some(_) => {
+                *self.stats.other_systems.entry(frame.sysid).or_insert(0) += 1;
+                false
+            }
+            None if autopilot_hb => {
+                tracing::info!(
+                    "autopilot is system {} (first autopilot HEARTBEAT {origin})",
+                    frame.sysid
+                );
+                self.lock_sysid(frame.sysid, false);
+                true
+            }
+            None if is_decoded(frame.msgid)
+                && frame.msgid != HEARTBEAT_DATA::ID
+                && frame.msgid != SYSTEM_TIME_DATA::ID =>
+            {
+                tracing::info!(
+                    "system {} sent {name} before any autopilot HEARTBEAT {origin}: using it provisionally",
+                    frame.sysid
+                );
+                self.lock_sysid(frame.sysid, true);
+                true
+            }
+            None => {
+                if is_decoded(frame.msgid) {
+                    self.stats.before_autopilot += 1;
+                }
+                false
+            }
+        }
+    }
+
+    fn lock_sysid(&mut self, id: u8, provisional: bool) {
+        self.sysid = Some(id);
+        self.sysid_provisional = provisional;
+        self.stats.autopilot_sysid = Some(id);
+    }
+
+    fn highres(
+        &mut self,
+        m: &HIGHRES_IMU_DATA,
+        name: &'static str,
+        origin: FrameOrigin,
+        out: &mut impl FnMut(Decoded),
+    ) {
+        if m.id != self.cfg.imu_instance {
+            return self.ignore(name, "other IMU instance");
+        }
+        self.clock
+            .saw_boot_time(m.time_usec, origin.arrival_unix_us);
+        let parts = imu::from_highres(m);
+        match parts.imu {
+            Ok(Some(s)) => {
+                if self.imu_lock.admit(ImuFamily::Highres) {
+                    self.stats.imu_source = Some(ImuFamily::Highres.name());
+                    out(Decoded::Sample(Sample::Imu(s)));
+                } else {
+                    self.ignore(name, "other IMU source in use");
+                }
+            }
+            Ok(None) => {}
+            Err(r) => self.reject(name, r, origin),
+        }
+        match parts.mag {
+            Ok(Some(s)) if self.imu_lock.current == Some(ImuFamily::Highres) => {
+                let bits = [m.xmag.to_bits(), m.ymag.to_bits(), m.zmag.to_bits()];
+                if self.last_highres_mag.replace(bits) == Some(bits) {
+                    self.ignore(name, "mag repeated (held copy)");
+                } else {
+                    out(Decoded::Sample(Sample::Mag(s)));
+                }
+            }
+            Ok(_) => {}
+            Err(r) => self.reject(name, r, origin),
+        }
+        match parts.baro {
+            Ok(Some(s)) if self.cfg.baro_instance == 0 => {
+                if self.last_highres_baro.replace(m.abs_pressure.to_bits())
+                    == Some(m.abs_pressure.to_bits())
+                {
+                    self.ignore(name, "abs_pressure repeated (held copy)");
+                } else if self.baro_lock.admit(BaroFamily::Highres) {
+                    out(Decoded::Sample(Sample::Baro(s)));
+                } else {
+                    self.ignore(name, "baro: SCALED_PRESSURE in use");
+                }
+            }
+            Ok(_) => {}
+            Err(r) => self.reject(name, r, origin),
+        }
+    }
+
+    fn int_imu(
+        &mut self,
+        instance: u8,
+        family: ImuFamily,
+        m: &IntImu,
+        name: &'static str,
+        arrival: Option<u64>,
+        out: &mut impl FnMut(Decoded),
+    ) {
+        if instance != self.cfg.imu_instance {
+            return self.ignore(name, "other IMU instance");
+        }
+        self.clock.saw_boot_time(m.time_us, arrival);
+        if !self.imu_lock.admit(family) {
+            return self.ignore(name, "other IMU source in use");
+        }
+        self.stats.imu_source = Some(family.name());
+        out(Decoded::Sample(Sample::Imu(imu::int_to_imu(m))));
+        if let Some(mag) = imu::int_to_mag(m) {
+            if self.last_int_mag.replace(m.mag) == Some(m.mag) {
+                self.ignore(name, "mag repeated (held copy)");
+            } else {
+                out(Decoded::Sample(Sample::Mag(mag)));
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn pressure(
+        &mut self,
+        instance: u8,
+        time_boot_ms: u32,
+        press_abs: f32,
+        temperature: i16,
+        name: &'static str,
+        origin: FrameOrigin,
+        out: &mut impl FnMut(Decoded),
+    ) {
+        if instance != self.cfg.baro_instance {
+            return self.ignore(name, "other barometer instance");
+        }
+        self.clock
+            .saw_boot_time(time_boot_ms as u64 * 1000, origin.arrival_unix_us);
+        match baro::to_sample(time_boot_ms, press_abs, temperature) {
+            Ok(s) if self.baro_lock.admit(BaroFamily::Scaled) => {
+                out(Decoded::Sample(Sample::Baro(s)))
+            }
+            Ok(_) => self.ignore(name, "baro: HIGHRES_IMU in use"),
+            Err(r) => self.reject(name, r, origin),
+        }
+    }
+
+    fn gps(
+        &mut self,
+        instance: u8,
+        time_usec: u64,
+        g: &gps::RawGps,
+        name: &'static str,
+        origin: FrameOrigin,
+        out: &mut impl FnMut(Decoded),
+    ) {
+        if instance != self.cfg.gps_instance {
+            return self.ignore(name, "other GPS instance");
+        }
+        if time_usec != 0 && self.last_gps_time_usec.replace(time_usec) == Some(time_usec) {
+            return self.ignore(name, "same fix again (repeated time_usec)");
+        }
+        let Some((boot_us, src)) = self.clock.gps_to_boot(time_usec, origin.arrival_unix_us) else {
+            return self.reject(
+                name,
+                Rejected {
+                    field: "time_usec",
+                    why: "cannot be put on the boot clock yet (no SYSTEM_TIME, no arrival time)",
+                },
+                origin,
+            );
+        };
+        match gps::to_sample(g, boot_us) {
+            Ok(s) => {
+                *self.stats.gps_time.entry(src).or_insert(0) += 1;
+                out(Decoded::Sample(Sample::Gps(s)));
+            }
+            Err(r) => self.reject(name, r, origin),
+        }
+    }
+
+    fn emit_estimate(
+        &mut self,
+        r: Result<AutopilotEstimate, Rejected>,
+        name: &'static str,
+        origin: FrameOrigin,
+        out: &mut impl FnMut(Decoded),
+    ) {
+        match r {
+            Ok(e) => out(Decoded::Autopilot(e)),
+            Err(r) => self.reject(name, r, origin),
+        }
+    }
+
+    fn ignore(&mut self, name: &'static str, why: &'static str) {
+        *self.stats.ignored.entry((name, why)).or_insert(0) += 1;
+    }
+
+    fn reject(&mut self, name: &'static str, r: Rejected, origin: FrameOrigin) {
+        *self.stats.rejected.entry((name, r)).or_insert(0) += 1;
+        self.log_once(name, || format!("{name} {origin}: sample rejected ({r}); further rejections of {name} are counted, not logged"));
+    }
+
+    /// Log `msg` the first time `key` is seen.
+    fn log_once(&mut self, key: &'static str, msg: impl FnOnce() -> String) {
+        if self.logged.insert(key) {
+            tracing::warn!("{}", msg());
+        }
+    }
+}
+
+fn int_imu(
+    time_boot_ms: u32,
+    acc: [i16; 3],
+    gyro: [i16; 3],
+    mag: [i16; 3],
+    temperature_cdeg: i16,
+) -> IntImu {
+    IntImu {
+        time_us: time_boot_ms as u64 * 1000,
+        acc,
+        gyro,
+        mag,
+        temperature_cdeg,
+    }
+}
