@@ -9,6 +9,7 @@
 pub mod cli;
 pub mod config;
 pub mod decode;
+pub mod fixture;
 pub mod frame;
 pub mod link;
 pub mod output;

@@ -11,7 +11,10 @@
 //!   family, never mixed: `auto` locks onto the first family that delivers and
 //!   only ever moves up in preference (HIGHRES_IMU > SCALED_IMU* > RAW_IMU;
 //!   SCALED_PRESSURE* > HIGHRES_IMU abs_pressure; ATTITUDE_QUATERNION >
-//!   ATTITUDE), logged. The magnetometer follows the IMU family;
+//!   ATTITUDE), logged. The preferred family locks on its first message, a
+//!   lesser one only after a few of its messages with no better one seen
+//!   (those few are counted as "waiting for the preferred source"). The
+//!   magnetometer follows the IMU family;
 //! - stale copies: a mag (or HIGHRES baro) reading bit-identical to the
 //!   previous one of the same message is a held value, not a new sample
 //!   (ArduPilot flags `fields_updated = 0x1FFF` on every HIGHRES_IMU, and
@@ -147,20 +150,31 @@ enum AttFamily {
     Quaternion,
 }
 
-/// "Use one source, never mix": fixed by config, or auto (moves up only).
+/// A lower-preference source is used in `auto` only after this many of its
+/// messages came with no preferred one in between (so the first seconds of a
+/// PX4 stream, where a SCALED_IMU can precede the first HIGHRES_IMU, never
+/// mix the two).
+const AUTO_LOCK_AFTER: u32 = 5;
+
+/// "Use one source, never mix": fixed by config, or auto (see module docs).
 #[derive(Debug, Clone)]
 struct SourceLock<T> {
     what: &'static str,
     fixed: Option<T>,
     current: Option<T>,
+    /// The preferred source: locked as soon as it is seen.
+    top: T,
+    candidate: Option<(T, u32)>,
 }
 
 impl<T: Ord + Copy + fmt::Debug> SourceLock<T> {
-    fn new(what: &'static str, fixed: Option<T>) -> Self {
+    fn new(what: &'static str, fixed: Option<T>, top: T) -> Self {
         SourceLock {
             what,
             fixed,
             current: fixed,
+            top,
+            candidate: None,
         }
     }
 
@@ -172,17 +186,24 @@ impl<T: Ord + Copy + fmt::Debug> SourceLock<T> {
             Some(c) if c == f => true,
             Some(c) if f < c => false,
             Some(c) => {
-                tracing::warn!(
-                    "{}: switching from {c:?} to the preferred {f:?}; samples before this came from {c:?}",
-                    self.what
-                );
+                tracing::warn!("{}: switching from {c:?} to the preferred {f:?}", self.what);
                 self.current = Some(f);
                 true
             }
             None => {
-                tracing::info!("{}: using {f:?}", self.what);
-                self.current = Some(f);
-                true
+                let n = match self.candidate {
+                    Some((c, n)) if c == f => n + 1,
+                    Some((c, _)) if f < c => return false,
+                    _ => 1,
+                };
+                self.candidate = Some((f, n));
+                if f == self.top || n >= AUTO_LOCK_AFTER {
+                    tracing::info!("{}: using {f:?}", self.what);
+                    self.current = Some(f);
+                    true
+                } else {
+                    false
+                }
             }
         }
     }
@@ -275,9 +296,9 @@ impl Decoder {
             sysid: (cfg.sysid != 0).then_some(cfg.sysid),
             sysid_provisional: false,
             clock: Clock::default(),
-            imu_lock: SourceLock::new("IMU source", imu_fixed),
-            baro_lock: SourceLock::new("barometer source", baro_fixed),
-            att_lock: SourceLock::new("autopilot attitude source", None),
+            imu_lock: SourceLock::new("IMU source", imu_fixed, ImuFamily::Highres),
+            baro_lock: SourceLock::new("barometer source", baro_fixed, BaroFamily::Scaled),
+            att_lock: SourceLock::new("autopilot attitude source", None, AttFamily::Quaternion),
             last_highres_mag: None,
             last_highres_baro: None,
             last_int_mag: None,
@@ -439,7 +460,7 @@ impl Decoder {
                 if self.att_lock.admit(AttFamily::Euler) {
                     self.emit_estimate(autopilot::from_attitude(&m), name, origin, out);
                 } else {
-                    self.ignore(name, "ATTITUDE_QUATERNION in use");
+                    self.ignore(name, "attitude: ATTITUDE_QUATERNION in use or awaited");
                 }
             }
             MavMessage::ATTITUDE_QUATERNION(m) => {
@@ -546,7 +567,7 @@ impl Decoder {
                     self.stats.imu_source = Some(ImuFamily::Highres.name());
                     out(Decoded::Sample(Sample::Imu(s)));
                 } else {
-                    self.ignore(name, "other IMU source in use");
+                    self.ignore(name, "IMU: another source in use or awaited");
                 }
             }
             Ok(None) => {}
@@ -573,7 +594,7 @@ impl Decoder {
                 } else if self.baro_lock.admit(BaroFamily::Highres) {
                     out(Decoded::Sample(Sample::Baro(s)));
                 } else {
-                    self.ignore(name, "baro: SCALED_PRESSURE in use");
+                    self.ignore(name, "baro: another source in use or awaited");
                 }
             }
             Ok(_) => {}
@@ -595,7 +616,7 @@ impl Decoder {
         }
         self.clock.saw_boot_time(m.time_us, arrival);
         if !self.imu_lock.admit(family) {
-            return self.ignore(name, "other IMU source in use");
+            return self.ignore(name, "IMU: another source in use or awaited");
         }
         self.stats.imu_source = Some(family.name());
         out(Decoded::Sample(Sample::Imu(imu::int_to_imu(m))));
@@ -628,7 +649,7 @@ impl Decoder {
             Ok(s) if self.baro_lock.admit(BaroFamily::Scaled) => {
                 out(Decoded::Sample(Sample::Baro(s)))
             }
-            Ok(_) => self.ignore(name, "baro: HIGHRES_IMU in use"),
+            Ok(_) => self.ignore(name, "baro: another source in use or awaited"),
             Err(r) => self.reject(name, r, origin),
         }
     }

@@ -1,0 +1,7 @@
+//! The one integration-test binary (one link step): every topic is a module.
+
+mod common;
+mod decode;
+mod pipeline;
+mod real_data;
+mod tlog;
