@@ -2,6 +2,7 @@
 
 mod common;
 mod decode;
+mod link;
 mod pipeline;
 mod real_data;
 mod tlog;
