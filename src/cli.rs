@@ -1,1 +1,159 @@
-//! placeholder
+//! The command line (clap derive): argument shapes and the data-path
+//! commands (`decode`, `ports`, `config`). `main.rs` parses [`Cli`], calls
+//! [`init_logging`] and [`load_config`], then [`run_datapath_command`]; the
+//! `replay` and `run` variants are left to the estimator side (marked below).
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+use crate::config::Config;
+use crate::link::LinkUrl;
+use crate::output::samples_csv::run_decode;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "mavnav",
+    version,
+    about = "Hybrid inertial navigation over MAVLink, for a drone's companion computer"
+)]
+pub struct Cli {
+    /// Config file (TOML, merged over the embedded default), or `px4` /
+    /// `ardupilot` for a built-in preset.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Log filter in tracing syntax (e.g. `info`, `mavnav=debug`); overrides RUST_LOG.
+    #[arg(long, global = true, value_name = "FILTER")]
+    pub log: Option<String>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Decode a tlog into one CSV row per sensor sample (SI units, boot time).
+    Decode {
+        /// The tlog (`[u64 BE UNIX µs][frame]` records), or a raw MAVLink stream with --raw.
+        file: PathBuf,
+        /// Where to write the samples CSV.
+        #[arg(long, value_name = "CSV")]
+        out: PathBuf,
+        /// The file is a bare MAVLink byte stream (no timestamps).
+        #[arg(long)]
+        raw: bool,
+    },
+    /// List the serial ports of this machine.
+    Ports,
+    /// Print the effective configuration (embedded default merged with --config).
+    Config,
+    // ── INTEGRATOR: the estimator side fills these two in (main.rs / estimator). ──
+    /// Replay a tlog through the estimator, as fast as possible.
+    Replay {
+        file: PathBuf,
+        /// Estimates CSV to write.
+        #[arg(long, value_name = "CSV")]
+        out: Option<PathBuf>,
+        /// The file is a bare MAVLink byte stream (no timestamps).
+        #[arg(long)]
+        raw: bool,
+    },
+    /// Run live against an autopilot.
+    Run {
+        /// udpin:HOST:PORT | udpout:HOST:PORT | tcpout:HOST:PORT | serial:DEVICE:BAUD
+        #[arg(long, default_value = "udpin:0.0.0.0:14540", value_parser = parse_url)]
+        connect: LinkUrl,
+        /// Autopilot system id (overrides decode.sysid; default: auto-detect).
+        #[arg(long)]
+        sysid: Option<u8>,
+    },
+}
+
+fn parse_url(s: &str) -> Result<LinkUrl, String> {
+    s.parse::<LinkUrl>().map_err(|e| e.to_string())
+}
+
+/// Logs to stderr (stdout stays for results), filter from `--log`, else
+/// RUST_LOG, else `info`.
+pub fn init_logging(cli: &Cli) {
+    let filter = cli
+        .log
+        .clone()
+        .or_else(|| std::env::var("RUST_LOG").ok())
+        .unwrap_or_else(|| "info".to_string());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_new(&filter).unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// The effective config: `--config` over the embedded default.
+pub fn load_config(cli: &Cli) -> anyhow::Result<Config> {
+    Ok(Config::load(cli.config.as_deref())?)
+}
+
+/// Run `decode`, `ports` or `config`. Returns `Ok(false)` for the commands
+/// this module does not own (`replay`, `run`).
+pub fn run_datapath_command(cli: &Cli, cfg: &Config) -> anyhow::Result<bool> {
+    match &cli.command {
+        Command::Decode { file, out, raw } => {
+            let summary = run_decode(file, out, cfg, *raw)?;
+            println!("{summary}");
+            println!("  samples written to {}", out.display());
+        }
+        Command::Ports => {
+            let ports = crate::link::list_ports().context("cannot list serial ports")?;
+            if ports.is_empty() {
+                println!("no serial ports found");
+            }
+            for p in ports {
+                println!("{}\t{}", p.name, p.description);
+            }
+        }
+        Command::Config => print!("{}", cfg.to_toml()),
+        Command::Replay { .. } | Command::Run { .. } => return Ok(false),
+    }
+    Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn cli_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn bad_connect_url_names_the_forms() {
+        let e = Cli::try_parse_from(["mavnav", "run", "--connect", "udp:1.2.3.4:5"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("udpin:0.0.0.0:14540"), "{e}");
+    }
+
+    #[test]
+    fn decode_command_writes_the_csv() {
+        let dir = tempfile::tempdir().unwrap();
+        let tlog = dir.path().join("s.tlog");
+        std::fs::write(&tlog, crate::fixture::synthetic_stream(1, false)).unwrap();
+        let out = dir.path().join("s.csv");
+        let cli = Cli::try_parse_from([
+            "mavnav",
+            "decode",
+            tlog.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .unwrap();
+        let cfg = load_config(&cli).unwrap();
+        assert!(run_datapath_command(&cli, &cfg).unwrap());
+        let text = std::fs::read_to_string(out).unwrap();
+        assert_eq!(text.lines().count(), 1 + 200 + 50 + 25 + 5);
+    }
+}
