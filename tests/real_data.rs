@@ -5,6 +5,8 @@
 
 use std::path::{Path, PathBuf};
 
+use mavlink::Message;
+use mavlink::dialects::common::MavMessage;
 use mavnav::config::Config;
 use mavnav::pipeline::{Event, replay_file};
 use mavnav::sample::SensorKind;
@@ -70,5 +72,48 @@ fn every_shared_tlog_replays_without_error() {
             "{}: no IMU samples",
             f.display()
         );
+        check_against_pymavlink_counts(f, &summary);
     }
+}
+
+/// The data folders hold message counts from reading each tlog back with
+/// pymavlink (`*_counts.json`). Every message we know must have exactly that
+/// count; the ones we do not know (ardupilotmega-only) must be among our
+/// unknown ids.
+fn check_against_pymavlink_counts(tlog: &Path, summary: &mavnav::pipeline::Summary) {
+    let dir = tlog.parent().unwrap();
+    let stem = tlog.file_stem().unwrap().to_string_lossy();
+    let json = [
+        format!("{stem}_tlog_readback_counts.json"),
+        format!("{stem}_counts.json"),
+    ]
+    .into_iter()
+    .map(|n| dir.join(n))
+    .find(|p| p.is_file());
+    let Some(json) = json else {
+        println!(
+            "(no pymavlink counts beside {}; not cross-checked)",
+            tlog.display()
+        );
+        return;
+    };
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let mut unknown_expected = 0u64;
+    for (name, m) in v["messages"].as_object().unwrap() {
+        let want = m["count"].as_u64().unwrap();
+        let got = summary.messages(name);
+        if got == 0 && MavMessage::message_id_from_name(name).is_none() {
+            unknown_expected += want;
+            continue;
+        }
+        assert_eq!(got, want, "{}: {name}", tlog.display());
+    }
+    assert_eq!(
+        summary.frames.unknown_frames(),
+        unknown_expected,
+        "{}: frames unknown to the common dialect",
+        tlog.display()
+    );
+    println!("cross-checked message counts against {}", json.display());
 }
