@@ -582,6 +582,28 @@ mod tests {
     }
 
     #[test]
+    fn signed_v2_frame_is_read_and_its_signature_skipped() {
+        let msg = attitude(3);
+        let mut b = Vec::new();
+        encode_frame(MavlinkVersion::V2, header(9), &msg, &mut b);
+        // Mark it signed: the flag is inside the CRC, so recompute it, then
+        // append a 13-byte signature (link id, timestamp, signature).
+        b[2] = IFLAG_SIGNED;
+        let crc_end = b.len() - CRC_LEN;
+        let crc = mavlink::calculate_crc(&b[1..crc_end], crc_extra(30).unwrap());
+        b[crc_end..].copy_from_slice(&crc.to_le_bytes());
+        b.extend_from_slice(&[7u8; SIGNATURE_LEN]);
+        let (next, frames) = stream(2);
+        b.extend_from_slice(&next);
+        let mut d = Deframer::raw("signed");
+        let got = collect(&mut d, &b, 5);
+        assert_eq!(got.len(), 3);
+        assert_eq!(got[0].seq, 9);
+        assert_eq!(got[1..], frames[..]);
+        assert_eq!(d.stats().garbage_bytes, 0);
+    }
+
+    #[test]
     fn random_bytes_never_panic() {
         // A deterministic LCG: no dependency, reproducible.
         let mut x: u32 = 12345;

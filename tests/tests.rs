@@ -1,5 +1,6 @@
 //! The one integration-test binary (one link step): every topic is a module.
 
+mod alloc;
 mod common;
 mod decode;
 mod link;
