@@ -72,6 +72,9 @@ pub struct DecodeConfig {
     /// ArduPilot fills RAW_IMU with the same units as SCALED_IMU (mg, mrad/s,
     /// mgauss); accept it as such only when this is true.
     pub raw_imu_is_scaled: bool,
+    /// Where the static pressure comes from: "auto" (SCALED_PRESSURE* if
+    /// present, else HIGHRES_IMU abs_pressure), "scaled_pressure", "highres_imu".
+    pub baro_source: String,
     /// Which barometer: 0 = SCALED_PRESSURE (or HIGHRES_IMU abs_pressure),
     /// 1 = SCALED_PRESSURE2, 2 = SCALED_PRESSURE3.
     pub baro_instance: u8,
@@ -162,6 +165,18 @@ impl Config {
             "decode.imu_source",
             &d.imu_source,
             &["auto", "highres_imu", "scaled_imu", "raw_imu"],
+        )?;
+        if d.imu_source == "raw_imu" && !d.raw_imu_is_scaled {
+            return Err(v.range(
+                "decode.imu_source",
+                "\"raw_imu\"".to_string(),
+                "\"raw_imu\" only with decode.raw_imu_is_scaled = true (RAW_IMU units depend on the sensor)".to_string(),
+            ));
+        }
+        v.one_of(
+            "decode.baro_source",
+            &d.baro_source,
+            &["auto", "scaled_pressure", "highres_imu"],
         )?;
         v.int("decode.baro_instance", d.baro_instance as i64, 0, 2)?;
         v.int("decode.gps_instance", d.gps_instance as i64, 0, 1)?;
@@ -391,6 +406,7 @@ impl Validator<'_> {
         Ok(())
     }
 
+    #[allow(dead_code)] // for float keys (estimator config)
     /// `lo < value <= hi` style checks for physical quantities; bounds inclusive.
     pub fn float(&mut self, key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
         if !value.is_finite() || value < lo || value > hi {

@@ -1,3 +1,10 @@
-//! The one integration-test binary (one link step on a 2-core CI).
+//! The one integration-test binary (one link step): every topic is a module.
 
+mod alloc;
+mod common;
+mod decode;
 mod estimator;
+mod link;
+mod pipeline;
+mod real_data;
+mod tlog;

@@ -1,4 +1,6 @@
-//! Where estimates leave the program: CSV files (replay) and MAVLink (live).
+//! Writers of what leaves mavnav: CSV files (decoded samples, estimates) and
+//! the MAVLink messages sent to the autopilot.
 
 pub mod estimates_csv;
 pub mod odometry;
+pub mod samples_csv;

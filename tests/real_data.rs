@@ -1,0 +1,119 @@
+//! Replays every recorded tlog in the shared data folder (real vehicles and
+//! ArduPilot SITL) through the full pipeline: no error, a summary printed,
+//! and the message counts checked against the pymavlink read-back counts
+//! where the folder has them. Skips, saying so, when the folder is absent.
+
+use std::path::{Path, PathBuf};
+
+use mavlink::Message;
+use mavlink::dialects::common::MavMessage;
+use mavnav::config::Config;
+use mavnav::pipeline::{Event, replay_file};
+use mavnav::sample::SensorKind;
+
+use crate::common::data_dir;
+
+fn tlogs_in(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            tlogs_in(&p, out);
+        } else if p.extension().is_some_and(|e| e == "tlog") {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn every_shared_tlog_replays_without_error() {
+    let Some(dir) = data_dir() else {
+        println!(
+            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
+        );
+        return;
+    };
+    let mut files = Vec::new();
+    tlogs_in(&dir.join("real"), &mut files);
+    let mut sitl: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    sitl.sort();
+    for d in sitl.iter().filter(|p| {
+        p.file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with("sitl-ardupilot"))
+    }) {
+        tlogs_in(d, &mut files);
+    }
+    assert!(!files.is_empty(), "no tlogs under {}", dir.display());
+    let cfg = Config::load(Some(Path::new("ardupilot"))).unwrap();
+    for f in &files {
+        let mut last = 0u64;
+        let mut order_ok = true;
+        let summary = replay_file(f, &cfg, false, |e| {
+            if let Event::Sample(s) = e {
+                order_ok &= s.time_us() >= last;
+                last = s.time_us();
+            }
+            if let Event::Reboot { .. } = e {
+                last = 0;
+            }
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+        println!("{summary}\n");
+        assert!(order_ok, "{}: samples not in time order", f.display());
+        assert_eq!(summary.frames.crc_failures, 0, "{}", f.display());
+        assert_eq!(summary.frames.garbage_bytes, 0, "{}", f.display());
+        assert!(
+            summary.samples(SensorKind::Imu) > 0,
+            "{}: no IMU samples",
+            f.display()
+        );
+        check_against_pymavlink_counts(f, &summary);
+    }
+}
+
+/// The data folders hold message counts from reading each tlog back with
+/// pymavlink (`*_counts.json`). Every message we know must have exactly that
+/// count; the ones we do not know (ardupilotmega-only) must be among our
+/// unknown ids.
+fn check_against_pymavlink_counts(tlog: &Path, summary: &mavnav::pipeline::Summary) {
+    let dir = tlog.parent().unwrap();
+    let stem = tlog.file_stem().unwrap().to_string_lossy();
+    let json = [
+        format!("{stem}_tlog_readback_counts.json"),
+        format!("{stem}_counts.json"),
+    ]
+    .into_iter()
+    .map(|n| dir.join(n))
+    .find(|p| p.is_file());
+    let Some(json) = json else {
+        println!(
+            "(no pymavlink counts beside {}; not cross-checked)",
+            tlog.display()
+        );
+        return;
+    };
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let mut unknown_expected = 0u64;
+    for (name, m) in v["messages"].as_object().unwrap() {
+        let want = m["count"].as_u64().unwrap();
+        let got = summary.messages(name);
+        if got == 0 && MavMessage::message_id_from_name(name).is_none() {
+            unknown_expected += want;
+            continue;
+        }
+        assert_eq!(got, want, "{}: {name}", tlog.display());
+    }
+    assert_eq!(
+        summary.frames.unknown_frames(),
+        unknown_expected,
+        "{}: frames unknown to the common dialect",
+        tlog.display()
+    );
+    println!("cross-checked message counts against {}", json.display());
+}
