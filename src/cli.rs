@@ -57,7 +57,13 @@ pub enum Command {
         /// The file is a bare MAVLink byte stream (no timestamps).
         #[arg(long)]
         raw: bool,
+        /// Print RMS differences against the autopilot's own estimate
+        /// (ATTITUDE / LOCAL_POSITION_NED) recorded in the tlog.
+        #[arg(long)]
+        compare: bool,
     },
+    /// Print the observability analysis of the configured filter (at rest and in motion).
+    Check,
     /// Run live against an autopilot.
     Run {
         /// udpin:HOST:PORT | udpout:HOST:PORT | tcpout:HOST:PORT | serial:DEVICE:BAUD
@@ -114,7 +120,7 @@ pub fn run_datapath_command(cli: &Cli, cfg: &Config) -> anyhow::Result<bool> {
             }
         }
         Command::Config => print!("{}", cfg.to_toml()),
-        Command::Replay { .. } | Command::Run { .. } => return Ok(false),
+        _ => return Ok(false),
     }
     Ok(true)
 }

@@ -15,6 +15,7 @@ pub mod frame;
 pub mod link;
 pub mod output;
 pub mod pipeline;
+pub mod replay;
 pub mod sample;
 pub mod timeline;
 pub mod timesync;
