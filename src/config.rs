@@ -54,6 +54,34 @@ pub struct Config {
     pub tilt: TiltOptions,
     pub align: AlignOptions,
     pub filter: FilterOptions,
+    pub output: OutputConfig,
+}
+
+/// What `run` sends to the autopilot, and how it sets up the streams.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputConfig {
+    /// "odometry" (ODOMETRY #331) or "vision" (VISION_POSITION_ESTIMATE + VISION_SPEED_ESTIMATE).
+    pub message: String,
+    /// Frame conventions: "auto" (from the autopilot's HEARTBEAT), "px4", "ardupilot".
+    pub autopilot: String,
+    /// "full", "velocity_attitude" or "attitude".
+    pub mode: String,
+    /// MAV_ESTIMATOR_TYPE: vio | vision | mocap | lidar | naive | gps | gps_ins.
+    pub estimator_type: String,
+    /// Estimate rate, Hz (of autopilot time; PX4 needs < 200 ms gaps, ArduPilot < 300 ms).
+    pub rate_hz: f64,
+    /// Our MAVLink system id (usually the autopilot's) and component id
+    /// (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY).
+    pub sysid: u8,
+    pub compid: u8,
+    /// Request the sensor streams with MAV_CMD_SET_MESSAGE_INTERVAL.
+    pub request_streams: bool,
+    pub imu_rate_hz: f64,
+    pub baro_rate_hz: f64,
+    pub gps_rate_hz: f64,
+    /// Send STATUSTEXT on state changes (rate-limited).
+    pub statustext: bool,
 }
 
 /// How MAVLink messages become samples.
@@ -378,6 +406,21 @@ impl Config {
             100.0,
             1e7,
         )?;
+        let o = &self.output;
+        v.one_of("output.message", &o.message, &["odometry", "vision"])?;
+        v.one_of("output.autopilot", &o.autopilot, &["auto", "px4", "ardupilot"])?;
+        v.one_of("output.mode", &o.mode, &["full", "velocity_attitude", "attitude"])?;
+        v.one_of(
+            "output.estimator_type",
+            &o.estimator_type,
+            &["vio", "vision", "mocap", "lidar", "naive", "gps", "gps_ins"],
+        )?;
+        v.float("output.rate_hz", o.rate_hz, 5.0, 500.0)?;
+        v.int("output.sysid", o.sysid as i64, 1, 255)?;
+        v.int("output.compid", o.compid as i64, 1, 255)?;
+        v.float("output.imu_rate_hz", o.imu_rate_hz, 1.0, 2000.0)?;
+        v.float("output.baro_rate_hz", o.baro_rate_hz, 1.0, 500.0)?;
+        v.float("output.gps_rate_hz", o.gps_rate_hz, 1.0, 100.0)?;
         Ok(())
     }
 }
