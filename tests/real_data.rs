@@ -49,11 +49,20 @@ fn every_shared_tlog_replays_without_error() {
         tlogs_in(d, &mut files);
     }
     assert!(!files.is_empty(), "no tlogs under {}", dir.display());
-    let cfg = Config::load(Some(Path::new("ardupilot"))).unwrap();
+    let (px4, ardupilot) = (
+        Config::load(Some(Path::new("px4"))).unwrap(),
+        Config::load(Some(Path::new("ardupilot"))).unwrap(),
+    );
     for f in &files {
+        // The preset for the autopilot that wrote the file.
+        let cfg = if f.to_string_lossy().contains("px4") {
+            &px4
+        } else {
+            &ardupilot
+        };
         let mut last = 0u64;
         let mut order_ok = true;
-        let summary = replay_file(f, &cfg, false, |e| {
+        let summary = replay_file(f, cfg, false, |e| {
             if let Event::Sample(s) = e {
                 order_ok &= s.time_us() >= last;
                 last = s.time_us();
@@ -70,6 +79,12 @@ fn every_shared_tlog_replays_without_error() {
         assert!(
             summary.samples(SensorKind::Imu) > 0,
             "{}: no IMU samples",
+            f.display()
+        );
+        assert_eq!(
+            summary.timeline.late,
+            [0; 4],
+            "{}: samples dropped as late",
             f.display()
         );
         check_against_pymavlink_counts(f, &summary);
