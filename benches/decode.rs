@@ -5,6 +5,10 @@
 //!   whole replay path minus file I/O).
 //!
 //! Run: `cargo bench --bench decode`.
+//!
+//! Measured 2026-12-12 on the shared 2-core build machine (noisy, other
+//! builds running): deframe median 4.1 M frames/s (fastest 8.3 M);
+//! pipeline median 2.2 M frames/s (fastest 4.8 M).
 
 use divan::counter::ItemsCount;
 use mavnav::config::Config;

@@ -443,6 +443,26 @@ fn gps_unix_time_without_system_time_uses_arrival() {
 }
 
 #[test]
+fn gps_without_fix_gives_no_sample() {
+    let mut g = gps_raw(5_000_000);
+    g.fix_type = GpsFixType::GPS_FIX_TYPE_NO_FIX;
+    let (out, stats) = decode(
+        &cfg(""),
+        &[
+            (1, None, px4_heartbeat()),
+            (1, None, MavMessage::GPS_RAW_INT(g)),
+        ],
+    );
+    assert!(samples(&out).is_empty());
+    assert_eq!(
+        stats
+            .ignored
+            .get(&("GPS_RAW_INT", "no fix (fix_type 0 or 1)")),
+        Some(&1)
+    );
+}
+
+#[test]
 fn gps2_raw_with_gps_instance_1() {
     let g2 = MavMessage::GPS2_RAW(GPS2_RAW_DATA {
         time_usec: 7_000_000,

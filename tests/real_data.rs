@@ -132,3 +132,26 @@ fn check_against_pymavlink_counts(tlog: &Path, summary: &mavnav::pipeline::Summa
     );
     println!("cross-checked message counts against {}", json.display());
 }
+
+#[test]
+fn decoding_a_real_tlog_twice_gives_identical_bytes() {
+    let Some(dir) = data_dir() else {
+        println!(
+            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
+        );
+        return;
+    };
+    let tlog = dir.join("real/px4_cubeorange_takeoff_land/px4_cubeorange_takeoff_land.tlog");
+    if !tlog.is_file() {
+        println!("SKIPPED: {} not found", tlog.display());
+        return;
+    }
+    let out = tempfile::tempdir().unwrap();
+    let cfg = Config::load(Some(Path::new("px4"))).unwrap();
+    let (a, b) = (out.path().join("a.csv"), out.path().join("b.csv"));
+    mavnav::output::samples_csv::run_decode(&tlog, &a, &cfg, false).unwrap();
+    mavnav::output::samples_csv::run_decode(&tlog, &b, &cfg, false).unwrap();
+    let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(x.len() > 100_000);
+    assert_eq!(x, y);
+}

@@ -19,7 +19,8 @@
 //!   previous one of the same message is a held value, not a new sample
 //!   (ArduPilot flags `fields_updated = 0x1FFF` on every HIGHRES_IMU, and
 //!   SCALED_IMU carries whatever the compass last gave);
-//! - the same GPS fix sent twice (same `time_usec`): the copy is dropped.
+//! - the same GPS fix sent twice (same `time_usec`): the copy is dropped;
+//!   GPS messages without a fix (`fix_type` 0 or 1) give no sample.
 //!
 //! NaN/inf/out-of-range fields reject that sample: counted per message and
 //! field, logged once per message type with the byte offset.
@@ -665,6 +666,11 @@ impl Decoder {
     ) {
         if instance != self.cfg.gps_instance {
             return self.ignore(name, "other GPS instance");
+        }
+        // No fix (GPS_FIX_TYPE_NO_GPS / NO_FIX): the position fields are not a
+        // measurement (often 0/0, or a stale guess), so no sample.
+        if g.fix_type < 2 {
+            return self.ignore(name, "no fix (fix_type 0 or 1)");
         }
         if time_usec != 0 && self.last_gps_time_usec.replace(time_usec) == Some(time_usec) {
             return self.ignore(name, "same fix again (repeated time_usec)");
