@@ -158,3 +158,42 @@ async fn tcpout_reconnects_after_the_peer_goes_away() {
     }
     assert_eq!(link.connects(), 2);
 }
+
+/// A pseudo-terminal pair stands in for the autopilot's serial port: real
+/// termios, real device path, real bytes.
+#[cfg(unix)]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn serial_receives_real_frames_and_sends_back() {
+    use serialport::SerialPort;
+    use std::io::{Read, Write};
+
+    let (mut master, slave) = serialport::TTYPort::pair().expect("a pty pair");
+    let path = slave.name().expect("the pty has a path");
+    let url: LinkUrl = format!("serial:{path}:115200").parse().unwrap();
+    let mut link = Link::open(&url, 1, 191).await.unwrap();
+    // Wait (bounded) until the link thread has the device open.
+    let t0 = std::time::Instant::now();
+    while link.connects() == 0 {
+        assert!(t0.elapsed() < WAIT, "serial link never opened {path}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    master.write_all(&autopilot_bytes(15)).unwrap();
+    let mut p = Pipeline::new(&cfg());
+    assert_eq!(receive_imu(&mut link, &mut p, 15).await.len(), 15);
+
+    link.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()))
+        .unwrap();
+    master.set_timeout(Duration::from_millis(100)).unwrap();
+    let mut d = Deframer::raw("pty");
+    let mut frames = Vec::new();
+    let mut buf = [0u8; 256];
+    let t0 = std::time::Instant::now();
+    while frames.is_empty() && t0.elapsed() < WAIT {
+        if let Ok(n) = master.read(&mut buf) {
+            d.push(&buf[..n], &mut |r| frames.push(r.frame));
+        }
+    }
+    assert_eq!(frames.len(), 1, "our heartbeat came out of the serial port");
+    assert_eq!((frames[0].sysid, frames[0].compid), (1, 191));
+    drop(slave);
+}
