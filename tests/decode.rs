@@ -518,6 +518,26 @@ fn sysid_from_first_autopilot_heartbeat_others_ignored() {
 }
 
 #[test]
+fn sensor_data_before_any_heartbeat_is_kept_provisionally() {
+    let imu = highres(1000, 0x3F);
+    let msgs = [
+        (5, None, imu.clone()),
+        (1, None, px4_heartbeat()),
+        (5, None, highres(2000, 0x3F)),
+        (1, None, highres(3000, 0x3F)),
+    ];
+    let (out, stats) = decode(&cfg(""), &msgs);
+    let times: Vec<u64> = samples(&out).iter().map(|s| s.time_us()).collect();
+    assert_eq!(
+        times,
+        vec![1000, 3000],
+        "system 5 provisionally, then the heartbeat's system 1"
+    );
+    assert_eq!(stats.autopilot_sysid, Some(1));
+    assert_eq!(stats.other_systems.get(&5), Some(&1));
+}
+
+#[test]
 fn autopilot_estimate_messages() {
     let msgs = [
         (1, None, px4_heartbeat()),

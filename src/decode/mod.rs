@@ -30,6 +30,8 @@ pub mod baro;
 pub mod clock;
 pub mod gps;
 pub mod imu;
+mod source;
+mod system;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
@@ -43,6 +45,8 @@ use crate::frame::{Frame, message_name};
 use crate::sample::{AutopilotEstimate, Sample};
 use clock::{Clock, GpsTimeSource};
 use imu::IntImu;
+use source::{AttFamily, BaroFamily, ImuFamily, SourceLock};
+use system::SystemFilter;
 
 /// Why a field made a sample invalid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -121,97 +125,8 @@ pub struct DecodeStats {
     pub unix_resyncs: u64,
 }
 
-/// Source preference: a higher variant wins over a lower one in `auto`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-enum ImuFamily {
-    Raw,
-    Scaled,
-    Highres,
-}
-
-impl ImuFamily {
-    fn name(self) -> &'static str {
-        match self {
-            ImuFamily::Raw => "RAW_IMU",
-            ImuFamily::Scaled => "SCALED_IMU*",
-            ImuFamily::Highres => "HIGHRES_IMU",
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-enum BaroFamily {
-    Highres,
-    Scaled,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-enum AttFamily {
-    Euler,
-    Quaternion,
-}
-
-/// A lower-preference source is used in `auto` only after this many of its
-/// messages came with no preferred one in between (so the first seconds of a
-/// PX4 stream, where a SCALED_IMU can precede the first HIGHRES_IMU, never
-/// mix the two).
-const AUTO_LOCK_AFTER: u32 = 5;
-
-/// "Use one source, never mix": fixed by config, or auto (see module docs).
-#[derive(Debug, Clone)]
-struct SourceLock<T> {
-    what: &'static str,
-    fixed: Option<T>,
-    current: Option<T>,
-    /// The preferred source: locked as soon as it is seen.
-    top: T,
-    candidate: Option<(T, u32)>,
-}
-
-impl<T: Ord + Copy + fmt::Debug> SourceLock<T> {
-    fn new(what: &'static str, fixed: Option<T>, top: T) -> Self {
-        SourceLock {
-            what,
-            fixed,
-            current: fixed,
-            top,
-            candidate: None,
-        }
-    }
-
-    fn admit(&mut self, f: T) -> bool {
-        if let Some(x) = self.fixed {
-            return x == f;
-        }
-        match self.current {
-            Some(c) if c == f => true,
-            Some(c) if f < c => false,
-            Some(c) => {
-                tracing::warn!("{}: switching from {c:?} to the preferred {f:?}", self.what);
-                self.current = Some(f);
-                true
-            }
-            None => {
-                let n = match self.candidate {
-                    Some((c, n)) if c == f => n + 1,
-                    Some((c, _)) if f < c => return false,
-                    _ => 1,
-                };
-                self.candidate = Some((f, n));
-                if f == self.top || n >= AUTO_LOCK_AFTER {
-                    tracing::info!("{}: using {f:?}", self.what);
-                    self.current = Some(f);
-                    true
-                } else {
-                    false
-                }
-            }
-        }
-    }
-}
-
 /// Messages this decoder reads (everything else is only counted).
-fn is_decoded(id: u32) -> bool {
+pub(crate) fn is_decoded(id: u32) -> bool {
     matches!(
         id,
         HEARTBEAT_DATA::ID
@@ -231,17 +146,6 @@ fn is_decoded(id: u32) -> bool {
             | LOCAL_POSITION_NED_DATA::ID
             | GPS_GLOBAL_ORIGIN_DATA::ID
     )
-}
-
-const MAV_AUTOPILOT_INVALID: u8 = 8;
-const MAV_TYPE_GCS: u8 = 6;
-
-/// HEARTBEAT from an autopilot? Read from the raw payload (custom_mode u32,
-/// type u8, autopilot u8, …) so an enum value newer than our dialect still works.
-fn is_autopilot_heartbeat(frame: &Frame) -> bool {
-    let p = frame.payload();
-    let byte = |i: usize| p.get(i).copied().unwrap_or(0); // MAVLink 2 trims trailing zeros
-    frame.msgid == HEARTBEAT_DATA::ID && byte(5) != MAV_AUTOPILOT_INVALID && byte(4) != MAV_TYPE_GCS
 }
 
 /// Where a frame came from, for log lines.
@@ -265,8 +169,7 @@ impl fmt::Display for FrameOrigin {
 /// The stateful decoder. See the module docs.
 pub struct Decoder {
     cfg: DecodeConfig,
-    sysid: Option<u8>,
-    sysid_provisional: bool,
+    system: SystemFilter,
     clock: Clock,
     imu_lock: SourceLock<ImuFamily>,
     baro_lock: SourceLock<BaroFamily>,
@@ -294,8 +197,7 @@ impl Decoder {
         };
         Decoder {
             cfg: cfg.clone(),
-            sysid: (cfg.sysid != 0).then_some(cfg.sysid),
-            sysid_provisional: false,
+            system: SystemFilter::new(cfg.sysid),
             clock: Clock::default(),
             imu_lock: SourceLock::new("IMU source", imu_fixed, ImuFamily::Highres),
             baro_lock: SourceLock::new("barometer source", baro_fixed, BaroFamily::Scaled),
@@ -334,7 +236,7 @@ impl Decoder {
     /// Decode one CRC-checked frame; samples and estimates go to `out`.
     pub fn decode(&mut self, frame: &Frame, origin: FrameOrigin, out: &mut impl FnMut(Decoded)) {
         let name = self.count(frame.msgid);
-        if !self.accept_system(frame, name, origin) || !is_decoded(frame.msgid) {
+        if !self.system.accept(frame, name, origin, &mut self.stats) || !is_decoded(frame.msgid) {
             return;
         }
         let msg = match frame.parse() {
@@ -490,63 +392,6 @@ impl Decoder {
             .or_insert_with(|| (message_name(msgid).unwrap_or("UNKNOWN"), 0));
         e.1 += 1;
         e.0
-    }
-
-    /// The sysid filter (see module docs).
-    fn accept_system(&mut self, frame: &Frame, name: &'static str, origin: FrameOrigin) -> bool {
-        let autopilot_hb = is_autopilot_heartbeat(frame);
-        match self.sysid {
-            Some(id) if id == frame.sysid => {
-                if autopilot_hb && self.sysid_provisional {
-                    self.sysid_provisional = false;
-                    tracing::info!("autopilot system id {id} confirmed by its HEARTBEAT {origin}");
-                }
-                true
-            }
-            Some(id) if autopilot_hb && self.sysid_provisional => {
-                tracing::warn!(
-                    "autopilot HEARTBEAT from system {} {origin}: switching from system {id}, which sent sensor data before any heartbeat",
-                    frame.sysid
-                );
-                self.lock_sysid(frame.sysid, false);
-                true
-            }
-            Some(_) => {
-                *self.stats.other_systems.entry(frame.sysid).or_insert(0) += 1;
-                false
-            }
-            None if autopilot_hb => {
-                tracing::info!(
-                    "autopilot is system {} (first autopilot HEARTBEAT {origin})",
-                    frame.sysid
-                );
-                self.lock_sysid(frame.sysid, false);
-                true
-            }
-            None if is_decoded(frame.msgid)
-                && frame.msgid != HEARTBEAT_DATA::ID
-                && frame.msgid != SYSTEM_TIME_DATA::ID =>
-            {
-                tracing::info!(
-                    "system {} sent {name} before any autopilot HEARTBEAT {origin}: using it provisionally",
-                    frame.sysid
-                );
-                self.lock_sysid(frame.sysid, true);
-                true
-            }
-            None => {
-                if is_decoded(frame.msgid) {
-                    self.stats.before_autopilot += 1;
-                }
-                false
-            }
-        }
-    }
-
-    fn lock_sysid(&mut self, id: u8, provisional: bool) {
-        self.sysid = Some(id);
-        self.sysid_provisional = provisional;
-        self.stats.autopilot_sysid = Some(id);
     }
 
     fn highres(

@@ -1,0 +1,102 @@
+//! Which system is the autopilot. `decode.sysid`, or auto-detected from the
+//! first autopilot HEARTBEAT (`autopilot != MAV_AUTOPILOT_INVALID` and
+//! `type != MAV_TYPE_GCS`, read from the raw payload so an enum value newer
+//! than our dialect still works). A sensor message that arrives before any
+//! heartbeat locks its sender provisionally (no data is lost waiting for the
+//! 1 Hz heartbeat); a later autopilot heartbeat from another system takes
+//! over (logged). Frames of other systems are counted and ignored.
+
+use mavlink::MessageData;
+use mavlink::dialects::common::{HEARTBEAT_DATA, SYSTEM_TIME_DATA};
+
+use super::{DecodeStats, FrameOrigin, is_decoded};
+use crate::frame::Frame;
+
+const MAV_AUTOPILOT_INVALID: u8 = 8;
+const MAV_TYPE_GCS: u8 = 6;
+
+/// HEARTBEAT from an autopilot? Payload: custom_mode u32, type u8, autopilot u8, …
+pub(super) fn is_autopilot_heartbeat(frame: &Frame) -> bool {
+    let p = frame.payload();
+    let byte = |i: usize| p.get(i).copied().unwrap_or(0); // MAVLink 2 trims trailing zeros
+    frame.msgid == HEARTBEAT_DATA::ID && byte(5) != MAV_AUTOPILOT_INVALID && byte(4) != MAV_TYPE_GCS
+}
+
+#[derive(Debug, Clone)]
+pub(super) struct SystemFilter {
+    sysid: Option<u8>,
+    provisional: bool,
+}
+
+impl SystemFilter {
+    /// `configured` = 0: auto-detect.
+    pub(super) fn new(configured: u8) -> SystemFilter {
+        SystemFilter {
+            sysid: (configured != 0).then_some(configured),
+            provisional: false,
+        }
+    }
+
+    /// Whether `frame` comes from the autopilot (counting the others).
+    pub(super) fn accept(
+        &mut self,
+        frame: &Frame,
+        name: &'static str,
+        origin: FrameOrigin,
+        stats: &mut DecodeStats,
+    ) -> bool {
+        let autopilot_hb = is_autopilot_heartbeat(frame);
+        match self.sysid {
+            Some(id) if id == frame.sysid => {
+                if autopilot_hb && self.provisional {
+                    self.provisional = false;
+                    tracing::info!("autopilot system id {id} confirmed by its HEARTBEAT {origin}");
+                }
+                true
+            }
+            Some(id) if autopilot_hb && self.provisional => {
+                tracing::warn!(
+                    "autopilot HEARTBEAT from system {} {origin}: switching from system {id}, which sent sensor data before any heartbeat",
+                    frame.sysid
+                );
+                self.lock(frame.sysid, false, stats);
+                true
+            }
+            Some(_) => {
+                *stats.other_systems.entry(frame.sysid).or_insert(0) += 1;
+                false
+            }
+            None if autopilot_hb => {
+                tracing::info!(
+                    "autopilot is system {} (first autopilot HEARTBEAT {origin})",
+                    frame.sysid
+                );
+                self.lock(frame.sysid, false, stats);
+                true
+            }
+            None if is_decoded(frame.msgid)
+                && frame.msgid != HEARTBEAT_DATA::ID
+                && frame.msgid != SYSTEM_TIME_DATA::ID =>
+            {
+                tracing::info!(
+                    "system {} sent {name} before any autopilot HEARTBEAT {origin}: using it provisionally",
+                    frame.sysid
+                );
+                self.lock(frame.sysid, true, stats);
+                true
+            }
+            None => {
+                if is_decoded(frame.msgid) {
+                    stats.before_autopilot += 1;
+                }
+                false
+            }
+        }
+    }
+
+    fn lock(&mut self, id: u8, provisional: bool, stats: &mut DecodeStats) {
+        self.sysid = Some(id);
+        self.provisional = provisional;
+        stats.autopilot_sysid = Some(id);
+    }
+}
