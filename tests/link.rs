@@ -88,6 +88,23 @@ async fn udpin_receives_real_frames_and_replies_to_the_sender() {
     assert!(got.iter().all(|&x| x == 0.5), "{got:?}");
     assert_eq!(p.decode_stats().autopilot_sysid, Some(1));
 
+    // A ground station sending to the same port does not steal our replies.
+    let gcs = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let mut hb = Vec::new();
+    let gcs_hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        ..Default::default()
+    });
+    encode_frame(MavlinkVersion::V2, header(255, 0), &gcs_hb, &mut hb);
+    gcs.send_to(&hb, addr).await.unwrap();
+    loop {
+        let r = timeout(WAIT, link.recv()).await.unwrap().unwrap();
+        if r.frame.sysid == 255 {
+            break;
+        }
+    }
+
     // Our reply goes to the autopilot's address, as a real frame from us.
     link.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()))
         .unwrap();

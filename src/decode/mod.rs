@@ -47,6 +47,7 @@ use clock::{Clock, GpsTimeSource};
 use imu::IntImu;
 use source::{AttFamily, BaroFamily, ImuFamily, SourceLock};
 use system::SystemFilter;
+pub use system::is_autopilot_heartbeat;
 
 /// Why a field made a sample invalid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]

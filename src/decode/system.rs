@@ -16,7 +16,7 @@ const MAV_AUTOPILOT_INVALID: u8 = 8;
 const MAV_TYPE_GCS: u8 = 6;
 
 /// HEARTBEAT from an autopilot? Payload: custom_mode u32, type u8, autopilot u8, …
-pub(super) fn is_autopilot_heartbeat(frame: &Frame) -> bool {
+pub fn is_autopilot_heartbeat(frame: &Frame) -> bool {
     let p = frame.payload();
     let byte = |i: usize| p.get(i).copied().unwrap_or(0); // MAVLink 2 trims trailing zeros
     frame.msgid == HEARTBEAT_DATA::ID && byte(5) != MAV_AUTOPILOT_INVALID && byte(4) != MAV_TYPE_GCS

@@ -8,6 +8,7 @@ use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
 use super::{LinkError, LinkUrl, Outgoing, RxSide};
+use crate::decode::is_autopilot_heartbeat;
 
 const DATAGRAM: usize = 65_536;
 
@@ -64,7 +65,11 @@ pub(super) async fn spawn_out(
     Ok(local)
 }
 
-/// `fixed_peer`: udpout's target; `None` (udpin): reply to the latest sender.
+/// `fixed_peer`: udpout's target. `None` (udpin): reply to where the
+/// autopilot's packets come from — the sender of the first autopilot
+/// HEARTBEAT, then of any packet carrying that system's frames (so a ground
+/// station sending to the same port does not steal the replies). Until an
+/// autopilot is heard, the latest sender.
 async fn run(
     url: String,
     sock: UdpSocket,
@@ -74,16 +79,26 @@ async fn run(
 ) {
     let mut buf = vec![0u8; DATAGRAM];
     let mut peer = fixed_peer;
+    let mut autopilot: Option<u8> = None;
     let mut warned_no_peer = false;
     loop {
         tokio::select! {
             r = sock.recv_from(&mut buf) => match r {
                 Ok((n, from)) => {
-                    if fixed_peer.is_none() && peer != Some(from) {
-                        tracing::info!("{url}: autopilot packets come from {from}; replying there");
-                        peer = Some(from);
-                    }
                     rx.deframe(&buf[..n]);
+                    if fixed_peer.is_none() {
+                        if autopilot.is_none() {
+                            autopilot = rx.pending.iter().find(|r| is_autopilot_heartbeat(&r.frame)).map(|r| r.frame.sysid);
+                        }
+                        let from_autopilot = match autopilot {
+                            Some(id) => rx.pending.iter().any(|r| r.frame.sysid == id),
+                            None => true,
+                        };
+                        if from_autopilot && peer != Some(from) {
+                            tracing::info!("{url}: autopilot packets come from {from}; replying there");
+                            peer = Some(from);
+                        }
+                    }
                     if !rx.flush().await {
                         return;
                     }
