@@ -247,6 +247,26 @@ mod tests {
     }
 
     #[test]
+    fn source_keys_are_checked() {
+        let e = Config::from_overrides("[decode]\nbaro_source = \"gps\"\n", "u.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("decode.baro_source") && e.contains("scaled_pressure"),
+            "{e}"
+        );
+        let e = Config::from_overrides("[decode]\nimu_source = \"raw_imu\"\n", "u.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("raw_imu_is_scaled"), "{e}");
+        Config::from_overrides(
+            "[decode]\nimu_source = \"raw_imu\"\nraw_imu_is_scaled = true\n",
+            "u.toml",
+        )
+        .unwrap();
+    }
+
+    #[test]
     fn override_changes_only_given_keys() {
         let c = Config::from_overrides("[decode]\nimu_instance = 1\n", "t").unwrap();
         let d = Config::embedded_default();
