@@ -214,3 +214,28 @@ async fn serial_receives_real_frames_and_sends_back() {
     assert_eq!((frames[0].sysid, frames[0].compid), (1, 191));
     drop(slave);
 }
+
+#[tokio::test]
+async fn tcpout_keeps_retrying_until_the_peer_appears() {
+    // A port nobody listens on (yet).
+    let addr = TcpListener::bind("127.0.0.1:0")
+        .await
+        .unwrap()
+        .local_addr()
+        .unwrap();
+    let url: LinkUrl = format!("tcpout:{addr}").parse().unwrap();
+    let mut link = Link::open(&url, 1, 191).await.unwrap();
+    link.send(&px4_heartbeat()).unwrap(); // not connected: dropped, counted
+    tokio::time::sleep(Duration::from_millis(350)).await; // a few refused attempts (0.1 s, 0.2 s back-off)
+    assert_eq!(link.connects(), 0);
+    let listener = TcpListener::bind(addr).await.unwrap();
+    let (mut conn, _) = timeout(WAIT, listener.accept())
+        .await
+        .expect("the link connects once the peer is up")
+        .unwrap();
+    conn.write_all(&autopilot_bytes(3)).await.unwrap();
+    let mut p = Pipeline::new(&cfg());
+    assert_eq!(receive_imu(&mut link, &mut p, 3).await.len(), 3);
+    assert_eq!(link.connects(), 1);
+    assert_eq!(link.dropped_outgoing(), 1);
+}
