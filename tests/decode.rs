@@ -443,6 +443,26 @@ fn gps_unix_time_without_system_time_uses_arrival() {
 }
 
 #[test]
+fn gps_without_fix_gives_no_sample() {
+    let mut g = gps_raw(5_000_000);
+    g.fix_type = GpsFixType::GPS_FIX_TYPE_NO_FIX;
+    let (out, stats) = decode(
+        &cfg(""),
+        &[
+            (1, None, px4_heartbeat()),
+            (1, None, MavMessage::GPS_RAW_INT(g)),
+        ],
+    );
+    assert!(samples(&out).is_empty());
+    assert_eq!(
+        stats
+            .ignored
+            .get(&("GPS_RAW_INT", "no fix (fix_type 0 or 1)")),
+        Some(&1)
+    );
+}
+
+#[test]
 fn gps2_raw_with_gps_instance_1() {
     let g2 = MavMessage::GPS2_RAW(GPS2_RAW_DATA {
         time_usec: 7_000_000,
@@ -495,6 +515,26 @@ fn sysid_from_first_autopilot_heartbeat_others_ignored() {
     // Configured sysid wins over heartbeats.
     let (_, stats) = decode(&cfg("[decode]\nsysid = 3\n"), &msgs);
     assert_eq!(stats.autopilot_sysid, Some(3));
+}
+
+#[test]
+fn sensor_data_before_any_heartbeat_is_kept_provisionally() {
+    let imu = highres(1000, 0x3F);
+    let msgs = [
+        (5, None, imu.clone()),
+        (1, None, px4_heartbeat()),
+        (5, None, highres(2000, 0x3F)),
+        (1, None, highres(3000, 0x3F)),
+    ];
+    let (out, stats) = decode(&cfg(""), &msgs);
+    let times: Vec<u64> = samples(&out).iter().map(|s| s.time_us()).collect();
+    assert_eq!(
+        times,
+        vec![1000, 3000],
+        "system 5 provisionally, then the heartbeat's system 1"
+    );
+    assert_eq!(stats.autopilot_sysid, Some(1));
+    assert_eq!(stats.other_systems.get(&5), Some(&1));
 }
 
 #[test]

@@ -88,6 +88,23 @@ async fn udpin_receives_real_frames_and_replies_to_the_sender() {
     assert!(got.iter().all(|&x| x == 0.5), "{got:?}");
     assert_eq!(p.decode_stats().autopilot_sysid, Some(1));
 
+    // A ground station sending to the same port does not steal our replies.
+    let gcs = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let mut hb = Vec::new();
+    let gcs_hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        ..Default::default()
+    });
+    encode_frame(MavlinkVersion::V2, header(255, 0), &gcs_hb, &mut hb);
+    gcs.send_to(&hb, addr).await.unwrap();
+    loop {
+        let r = timeout(WAIT, link.recv()).await.unwrap().unwrap();
+        if r.frame.sysid == 255 {
+            break;
+        }
+    }
+
     // Our reply goes to the autopilot's address, as a real frame from us.
     link.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()))
         .unwrap();
@@ -157,4 +174,68 @@ async fn tcpout_reconnects_after_the_peer_goes_away() {
         drop(conn); // the peer goes away; the link must come back by itself
     }
     assert_eq!(link.connects(), 2);
+}
+
+/// A pseudo-terminal pair stands in for the autopilot's serial port: real
+/// termios, real device path, real bytes.
+#[cfg(unix)]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn serial_receives_real_frames_and_sends_back() {
+    use serialport::SerialPort;
+    use std::io::{Read, Write};
+
+    let (mut master, slave) = serialport::TTYPort::pair().expect("a pty pair");
+    let path = slave.name().expect("the pty has a path");
+    let url: LinkUrl = format!("serial:{path}:115200").parse().unwrap();
+    let mut link = Link::open(&url, 1, 191).await.unwrap();
+    // Wait (bounded) until the link thread has the device open.
+    let t0 = std::time::Instant::now();
+    while link.connects() == 0 {
+        assert!(t0.elapsed() < WAIT, "serial link never opened {path}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    master.write_all(&autopilot_bytes(15)).unwrap();
+    let mut p = Pipeline::new(&cfg());
+    assert_eq!(receive_imu(&mut link, &mut p, 15).await.len(), 15);
+
+    link.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()))
+        .unwrap();
+    master.set_timeout(Duration::from_millis(100)).unwrap();
+    let mut d = Deframer::raw("pty");
+    let mut frames = Vec::new();
+    let mut buf = [0u8; 256];
+    let t0 = std::time::Instant::now();
+    while frames.is_empty() && t0.elapsed() < WAIT {
+        if let Ok(n) = master.read(&mut buf) {
+            d.push(&buf[..n], &mut |r| frames.push(r.frame));
+        }
+    }
+    assert_eq!(frames.len(), 1, "our heartbeat came out of the serial port");
+    assert_eq!((frames[0].sysid, frames[0].compid), (1, 191));
+    drop(slave);
+}
+
+#[tokio::test]
+async fn tcpout_keeps_retrying_until_the_peer_appears() {
+    // A port nobody listens on (yet).
+    let addr = TcpListener::bind("127.0.0.1:0")
+        .await
+        .unwrap()
+        .local_addr()
+        .unwrap();
+    let url: LinkUrl = format!("tcpout:{addr}").parse().unwrap();
+    let mut link = Link::open(&url, 1, 191).await.unwrap();
+    link.send(&px4_heartbeat()).unwrap(); // not connected: dropped, counted
+    tokio::time::sleep(Duration::from_millis(350)).await; // a few refused attempts (0.1 s, 0.2 s back-off)
+    assert_eq!(link.connects(), 0);
+    let listener = TcpListener::bind(addr).await.unwrap();
+    let (mut conn, _) = timeout(WAIT, listener.accept())
+        .await
+        .expect("the link connects once the peer is up")
+        .unwrap();
+    conn.write_all(&autopilot_bytes(3)).await.unwrap();
+    let mut p = Pipeline::new(&cfg());
+    assert_eq!(receive_imu(&mut link, &mut p, 3).await.len(), 3);
+    assert_eq!(link.connects(), 1);
+    assert_eq!(link.dropped_outgoing(), 1);
 }
