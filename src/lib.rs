@@ -6,5 +6,7 @@
 //! (`estimator`, which knows nothing of MAVLink) → estimate → outgoing MAVLink
 //! or CSV (`output`).
 
+pub mod allan;
 pub mod config;
+pub mod noise;
 pub mod sample;
