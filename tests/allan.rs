@@ -195,9 +195,17 @@ fn csv_and_svg_describe_the_curve() {
     assert!(
         svg.starts_with("<svg") && svg.contains("gyro Allan deviation") && svg.contains("accel.z")
     );
-    if let Ok(dir) = std::env::var("MAVNAV_ALLAN_PLOT_DIR") {
-        std::fs::write(format!("{dir}/synthetic.svg"), &svg).unwrap();
-        std::fs::write(format!("{dir}/synthetic.csv"), &text).unwrap();
+    // MAVNAV_ALLAN_PLOT_DIR keeps the files for a look; else a temp folder.
+    let dir = std::env::var("MAVNAV_ALLAN_PLOT_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| {
+            std::env::temp_dir().join(format!("mavnav-allan-test-{}", std::process::id()))
+        });
+    let written = allan::report::write_outputs(r, &dir).unwrap();
+    assert_eq!(std::fs::read_to_string(&written[0]).unwrap(), text);
+    assert_eq!(std::fs::read_to_string(&written[1]).unwrap(), svg);
+    if std::env::var("MAVNAV_ALLAN_PLOT_DIR").is_err() {
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
 

@@ -1,5 +1,6 @@
 //! The log-log Allan deviation plot (SVG), one figure per channel group, with
-//! the fitted −½ / flat / +½ lines drawn over the measured points.
+//! the fitted −½ (white noise), flat (0.664·B) and +½ (rate random walk)
+//! lines dashed over the measured points.
 
 use plotters::prelude::*;
 
@@ -72,6 +73,8 @@ fn draw_group<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc("τ (s)")
         .y_desc(format!("σ(τ) ({})", g.unit))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.12))
         .x_label_formatter(&|v| format!("{v:.0e}"))
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .draw()?;
@@ -106,15 +109,15 @@ fn draw_group<DB: DrawingBackend>(
                     .filter(|(_, v)| *v >= lo / 2.0 && *v <= hi * 2.0)
                     .collect()
             };
-            let dashed = color.mix(0.45).stroke_width(1);
+            let dashed = color.mix(0.6).stroke_width(1);
             if n > 0.0 {
-                chart.draw_series(LineSeries::new(line(&|t| n / t.sqrt()), dashed))?;
+                chart.draw_series(DashedLineSeries::new(line(&|t| n / t.sqrt()), 6, 4, dashed))?;
             }
             if b > 0.0 {
-                chart.draw_series(LineSeries::new(line(&|_| b), dashed))?;
+                chart.draw_series(DashedLineSeries::new(line(&|_| b), 6, 4, dashed))?;
             }
             if k > 0.0 {
-                chart.draw_series(LineSeries::new(line(&|t| k * (t / 3.0).sqrt()), dashed))?;
+                chart.draw_series(DashedLineSeries::new(line(&|t| k * (t / 3.0).sqrt()), 6, 4, dashed))?;
             }
         }
     }

@@ -207,3 +207,25 @@ pub fn summary(report: &AllanReport) -> String {
     }
     s
 }
+
+/// Write `allan_<sensor>.csv` and `allan_<sensor>.svg` into `dir` (created
+/// if missing); returns the paths written. Errors name the file.
+pub fn write_outputs(
+    report: &AllanReport,
+    dir: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>, String> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| format!("cannot create output folder {}: {e}", dir.display()))?;
+    let name = report.sensor.kind().name();
+    let csv_path = dir.join(format!("allan_{name}.csv"));
+    let file = std::fs::File::create(&csv_path)
+        .map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+    write_csv(report, std::io::BufWriter::new(file))
+        .map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+    let svg_path = dir.join(format!("allan_{name}.svg"));
+    let svg = super::plot::render_svg(report)
+        .map_err(|e| format!("cannot draw {}: {e}", svg_path.display()))?;
+    std::fs::write(&svg_path, svg)
+        .map_err(|e| format!("cannot write {}: {e}", svg_path.display()))?;
+    Ok(vec![csv_path, svg_path])
+}
