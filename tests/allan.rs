@@ -24,8 +24,8 @@ use synthetic::{ChannelNoise, ImuGenerator};
 // spans, which pins the random walk to a few percent; a later crossing
 // (fewer spans) makes K from 2 hours a ±10 % (1σ) affair, whatever the fit.
 // Even so, the random walk read off one 2-hour realisation scatters by
-// ~4–8 % (1σ, measured over seeds with MAVNAV_ALLAN_SEED): the ±10 % holds
-// for the fixed seed and for most others, not for every realisation.
+// ~3–5 % (1σ, measured over seeds with MAVNAV_ALLAN_SEED): the ±10 % holds
+// for the fixed seed and 53 of 54 axes over 9 seeds, not for every realisation.
 const GYRO: [ChannelNoise; 3] = [
     ChannelNoise {
         n: 0.45e-4,

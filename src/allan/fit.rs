@@ -209,13 +209,14 @@ fn fit_start(pts: &[CurvePoint]) -> usize {
     0
 }
 
-/// Relative standard deviation of the model itself in variance (5 % in σ):
+/// Relative standard deviation of the model itself, in variance (5 %, i.e.
+/// 2.5 % in σ):
 /// real curves (and flicker noise near its low-frequency corner) are not
 /// exactly the three-term model. Without this floor, the white-noise octaves,
 /// whose edf run into the hundreds of thousands, would dictate the whole fit,
 /// and any departure from the model there would be paid for by the bias and
 /// random-walk terms.
-const MODEL_REL_SD: f64 = 0.1;
+const MODEL_REL_SD: f64 = 0.05;
 
 fn weight(noise: NoiseType, p: &CurvePoint, var: f64) -> f64 {
     let n_phase = (p.n_terms + 2 * p.m) as f64;

@@ -117,7 +117,12 @@ fn draw_group<DB: DrawingBackend>(
                 chart.draw_series(DashedLineSeries::new(line(&|_| b), 6, 4, dashed))?;
             }
             if k > 0.0 {
-                chart.draw_series(DashedLineSeries::new(line(&|t| k * (t / 3.0).sqrt()), 6, 4, dashed))?;
+                chart.draw_series(DashedLineSeries::new(
+                    line(&|t| k * (t / 3.0).sqrt()),
+                    6,
+                    4,
+                    dashed,
+                ))?;
             }
         }
     }
