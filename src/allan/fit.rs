@@ -19,9 +19,11 @@
 //! variance with non-negative coefficients, over the octaves after the
 //! low-pass prefix (autopilots filter the IMU, which flattens the first
 //! octaves below the −½ line). Each point is weighted by its equivalent
-//! degrees of freedom (`var σ̂² ≈ 2σ⁴/edf`), with the simple edf formulas of
+//! degrees of freedom (`var σ̂² ≈ 2σ⁴/edf`, plus a 5 % model-error floor in
+//! variance), with the simple edf formulas of
 //! Howe, Allan & Barnes (1981), NIST SP 1065 §5.3, for the noise type the model
-//! says dominates at that τ; two re-weighting passes. Fitting all three
+//! says dominates at that τ; two re-weighting passes. A term enters only when
+//! it lowers χ² by more than 2 (Akaike). Fitting all three
 //! together, rather than each on "its" slope, keeps the contamination of one
 //! term by the others out of the estimates.
 //!
