@@ -7,8 +7,12 @@
 pub struct TimingStats {
     /// Samples accepted (excluding filled ones).
     pub samples: u64,
-    /// Samples skipped because their time did not advance (duplicate or backwards).
+    /// Samples skipped because their time did not advance (duplicate or
+    /// slightly backwards).
     pub not_advancing: u64,
+    /// Backward jumps of more than [`REBOOT_JUMP_US`]: an autopilot reboot;
+    /// the record continues in a new segment.
+    pub reboots: u64,
     /// Samples whose interval differed from τ0 by more than 25 % without being a gap.
     pub irregular: u64,
     /// Gaps (one or more missing samples).
@@ -24,6 +28,9 @@ pub struct TimingStats {
     pub first_time_us: u64,
     pub last_time_us: u64,
 }
+
+/// A backward time jump larger than this (µs) is a reboot, not a stray sample.
+pub const REBOOT_JUMP_US: u64 = 1_000_000;
 
 /// What to do with a sample, given its time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,6 +73,15 @@ impl SampleClock {
             self.stats.samples = 1;
             return Step::Next;
         };
+        if t_us + REBOOT_JUMP_US < last {
+            // Boot clock restarted: keep going, but no term may span it.
+            self.stats.reboots += 1;
+            self.stats.segment_breaks += 1;
+            self.last_us = Some(t_us);
+            self.stats.last_time_us = t_us;
+            self.stats.samples += 1;
+            return Step::Break;
+        }
         if t_us <= last {
             self.stats.not_advancing += 1;
             return Step::Skip;
@@ -297,6 +313,19 @@ mod tests {
         );
         assert!((s.largest_gap_s - 0.1).abs() < 1e-12);
         assert!((s.largest_gap_at_s - 0.04).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_reboot_starts_a_new_segment_instead_of_dropping_the_rest() {
+        let mut c = SampleClock::new(100.0, 3);
+        c.step(50_000_000);
+        c.step(50_010_000);
+        assert_eq!(c.step(2_000), Step::Break);
+        assert_eq!(c.step(12_000), Step::Next);
+        assert_eq!(
+            (c.stats.reboots, c.stats.segment_breaks, c.stats.samples),
+            (1, 1, 4)
+        );
     }
 
     #[test]

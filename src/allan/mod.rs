@@ -409,6 +409,11 @@ pub fn run_allan(
         }
         None => {
             probe.extend(it.by_ref().take(RATE_PROBE));
+            if probe.is_empty() {
+                return Err(AllanError::NoSamples {
+                    sensor: sensor.kind().name(),
+                });
+            }
             estimate_rate(&probe).map_err(|why| AllanError::Rate {
                 sensor: sensor.kind().name(),
                 why,
@@ -468,6 +473,18 @@ mod tests {
             .collect();
         let r = estimate_rate(&s).unwrap();
         assert!((r - 250.0).abs() < 10.0, "{r}");
+    }
+
+    #[test]
+    fn an_input_without_the_sensor_says_so() {
+        let e = run_allan(Vec::<Sample>::new(), &AllanOptions::default()).unwrap_err();
+        assert_eq!(e, AllanError::NoSamples { sensor: "imu" });
+        let opts = AllanOptions {
+            sensor: AllanSensor::Mag,
+            ..AllanOptions::default()
+        };
+        let e = run_allan((0..10u64).map(|i| imu(i * 1000, 0.0, 0.0)), &opts).unwrap_err();
+        assert!(e.to_string().contains("no mag samples"), "{e}");
     }
 
     #[test]

@@ -154,14 +154,15 @@ pub fn summary(report: &AllanReport) -> String {
     );
     let _ = writeln!(
         s,
-        "sampling: {} gaps ({} samples filled, {} segment breaks, longest {:.3} s at {:.1} s), {} irregular intervals, {} not advancing",
+        "sampling: {} gaps ({} samples filled, {} segment breaks, longest {:.3} s at {:.1} s), {} irregular intervals, {} not advancing, {} reboots",
         t.gaps,
         t.filled_samples,
         t.segment_breaks,
         t.largest_gap_s,
         t.largest_gap_at_s,
         t.irregular,
-        t.not_advancing
+        t.not_advancing,
+        t.reboots
     );
     let mut i = 0;
     for g in report.sensor.groups() {
