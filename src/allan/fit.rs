@@ -3,10 +3,13 @@
 //! Model (IEEE Std 952-1997, Annex C, Table C.2), in Allan *variance*:
 //!
 //! ```text
-//! σ²(τ) = N²/τ  +  (2 ln 2 / π) B²  +  K² τ / 3
-//!          ↑ white (−½ slope)  ↑ bias instability (flat)  ↑ rate random walk (+½ slope)
+//! σ²(τ) = 3 Q²/τ² + N²/τ  +  (2 ln 2 / π) B²  +  K² τ / 3
+//!          ↑ quantization (−1)  ↑ white (−½ slope)  ↑ bias instability (flat)  ↑ rate random walk (+½ slope)
 //! ```
 //!
+//! * `Q` (quantization noise, unit·s) matters for integer-scaled streams
+//!   (SCALED_IMU in mrad/s and mg); it enters the fit only where the curve
+//!   asks for it, so that it does not inflate `N`;
 //! * `N` (white noise density, angle/velocity random walk) is the value at
 //!   τ = 1 s of the −½ line `σ = N/√τ`;
 //! * `B` (bias instability) is the flat floor, `σ_flat = 0.664 B`; the plain
@@ -48,6 +51,8 @@ pub struct Term {
 /// The fit of one channel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChannelFit {
+    /// Quantization noise `Q`, unit·s (rad, m/s); 0 when the curve shows none.
+    pub quantization: Term,
     /// White noise density `N`, unit/√Hz (rad/s/√Hz, m/s²/√Hz).
     pub white_noise: Term,
     /// Bias instability `B`, unit (rad/s, m/s²).
@@ -80,6 +85,7 @@ pub struct CurvePoint {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[allow(clippy::enum_variant_names)] // the standard names: white FM, flicker FM, random-walk FM
 enum NoiseType {
+    WhitePm,
     WhiteFm,
     FlickerFm,
     RandomWalkFm,
@@ -90,6 +96,7 @@ enum NoiseType {
 /// number of phase points, `m` the cluster size.
 fn edf(noise: NoiseType, n: f64, m: f64) -> f64 {
     let e = match noise {
+        NoiseType::WhitePm => (n + 1.0) * (n - 2.0 * m) / (2.0 * (n - m)),
         NoiseType::WhiteFm => {
             (3.0 * (n - 1.0) / (2.0 * m) - 2.0 * (n - 2.0) / n) * (4.0 * m * m)
                 / (4.0 * m * m + 5.0)
@@ -109,9 +116,18 @@ fn edf(noise: NoiseType, n: f64, m: f64) -> f64 {
     if e.is_finite() { e.max(1.0) } else { 1.0 }
 }
 
-/// Basis functions of the variance model at τ.
-fn basis(tau: f64) -> [f64; 3] {
-    [1.0 / tau, 1.0, tau / 3.0]
+/// Terms of the model: quantization, white, flat, random walk.
+const TERMS: usize = 4;
+const NOISE_OF_TERM: [NoiseType; TERMS] = [
+    NoiseType::WhitePm,
+    NoiseType::WhiteFm,
+    NoiseType::FlickerFm,
+    NoiseType::RandomWalkFm,
+];
+
+/// Basis functions of the variance model at τ (coefficients Q², N², σ_flat², K²).
+fn basis(tau: f64) -> [f64; TERMS] {
+    [3.0 / (tau * tau), 1.0 / tau, 1.0, tau / 3.0]
 }
 
 /// Fit one channel. Returns `None` with fewer than 3 usable points.
@@ -148,7 +164,7 @@ pub fn fit_channel(points: &[CurvePoint]) -> Option<ChannelFit> {
         sol = nnls3(used, &v, &weights)?;
     }
 
-    let (a, c, d) = (sol.coef[0], sol.coef[1], sol.coef[2]);
+    let (q, a, c, d) = (sol.coef[0], sol.coef[1], sol.coef[2], sol.coef[3]);
     let dof = (used.len() as f64 - sol.active as f64).max(1.0);
     let reduced_chi2 = sol.chi2 / dof;
     let scale = reduced_chi2.max(1.0).sqrt();
@@ -161,9 +177,10 @@ pub fn fit_channel(points: &[CurvePoint]) -> Option<ChannelFit> {
         let v = (k * x).sqrt();
         (v, (k * (x + sx)).sqrt() - v)
     };
-    let (n_val, n_sd) = root(a, sd(0), 1.0);
-    let (b_val, b_sd) = root(c, sd(1), 1.0 / (FLICKER_FLOOR * FLICKER_FLOOR));
-    let (k_val, k_sd) = root(d, sd(2), 1.0);
+    let (q_val, q_sd) = root(q, sd(0), 1.0);
+    let (n_val, n_sd) = root(a, sd(1), 1.0);
+    let (b_val, b_sd) = root(c, sd(2), 1.0 / (FLICKER_FLOOR * FLICKER_FLOOR));
+    let (k_val, k_sd) = root(d, sd(3), 1.0);
     let ranges = dominance_ranges(&sol.coef, used);
     let (imin, pmin) = pts
         .iter()
@@ -172,20 +189,25 @@ pub fn fit_channel(points: &[CurvePoint]) -> Option<ChannelFit> {
         .expect("non-empty");
     let _ = imin;
     Some(ChannelFit {
+        quantization: Term {
+            value: q_val,
+            sigma: q_sd,
+            tau_range_s: ranges[0],
+        },
         white_noise: Term {
             value: n_val,
             sigma: n_sd,
-            tau_range_s: ranges[0],
+            tau_range_s: ranges[1],
         },
         bias_instability: Term {
             value: b_val,
             sigma: b_sd,
-            tau_range_s: ranges[1],
+            tau_range_s: ranges[2],
         },
         random_walk: Term {
             value: k_val,
             sigma: k_sd,
-            tau_range_s: ranges[2],
+            tau_range_s: ranges[3],
         },
         sigma_min: pmin.adev,
         tau_min_s: pmin.tau_s,
@@ -226,33 +248,27 @@ fn weight(noise: NoiseType, p: &CurvePoint, var: f64) -> f64 {
     1.0 / (rel_var * var * var)
 }
 
-fn model_var(coef: &[f64; 3], tau: f64) -> f64 {
-    let b = basis(tau);
-    coef[0] * b[0] + coef[1] * b[1] + coef[2] * b[2]
+fn model_var(coef: &[f64; TERMS], tau: f64) -> f64 {
+    basis(tau).iter().zip(coef).map(|(b, c)| b * c).sum()
 }
 
-fn dominant(coef: &[f64; 3], tau: f64) -> NoiseType {
+/// Index of the largest part of the model at τ.
+fn dominant_term(coef: &[f64; TERMS], tau: f64) -> usize {
     let b = basis(tau);
-    let parts = [coef[0] * b[0], coef[1] * b[1], coef[2] * b[2]];
-    let i = (0..3)
-        .max_by(|&x, &y| parts[x].total_cmp(&parts[y]))
-        .unwrap_or(0);
-    [
-        NoiseType::WhiteFm,
-        NoiseType::FlickerFm,
-        NoiseType::RandomWalkFm,
-    ][i]
+    (0..TERMS)
+        .max_by(|&x, &y| (coef[x] * b[x]).total_cmp(&(coef[y] * b[y])))
+        .unwrap_or(1)
+}
+
+fn dominant(coef: &[f64; TERMS], tau: f64) -> NoiseType {
+    NOISE_OF_TERM[dominant_term(coef, tau)]
 }
 
 /// For each term, the τ span of the used points where it is the largest part.
-fn dominance_ranges(coef: &[f64; 3], used: &[CurvePoint]) -> [Option<(f64, f64)>; 3] {
-    let mut out = [None; 3];
+fn dominance_ranges(coef: &[f64; TERMS], used: &[CurvePoint]) -> [Option<(f64, f64)>; TERMS] {
+    let mut out = [None; TERMS];
     for p in used {
-        let i = match dominant(coef, p.tau_s) {
-            NoiseType::WhiteFm => 0,
-            NoiseType::FlickerFm => 1,
-            NoiseType::RandomWalkFm => 2,
-        };
+        let i = dominant_term(coef, p.tau_s);
         if coef[i] <= 0.0 {
             continue;
         }
@@ -265,20 +281,20 @@ fn dominance_ranges(coef: &[f64; 3], used: &[CurvePoint]) -> [Option<(f64, f64)>
 }
 
 struct Solution {
-    coef: [f64; 3],
-    cov: [[f64; 3]; 3],
+    coef: [f64; TERMS],
+    cov: [[f64; TERMS]; TERMS],
     chi2: f64,
     active: usize,
 }
 
 /// Weighted least squares of `v ≈ Σ coef_j basis_j(τ)` with `coef ≥ 0`, by
-/// trying every subset of the three terms (7 small solves) and keeping the
+/// trying every subset of the four terms (15 small solves) and keeping the
 /// feasible one of least `χ² + 2·terms` (Akaike: a term must buy its place,
 /// so a record without visible random walk fits none rather than a tiny one).
 fn nnls3(pts: &[CurvePoint], v: &[f64], w: &[f64]) -> Option<Solution> {
     let mut best: Option<Solution> = None;
-    for mask in 1u8..8 {
-        let idx: Vec<usize> = (0..3).filter(|j| mask & (1 << j) != 0).collect();
+    for mask in 1u8..(1 << TERMS) {
+        let idx: Vec<usize> = (0..TERMS).filter(|j| mask & (1 << j) != 0).collect();
         let k = idx.len();
         let mut ata = nalgebra::DMatrix::<f64>::zeros(k, k);
         let mut atb = nalgebra::DVector::<f64>::zeros(k);
@@ -300,8 +316,8 @@ fn nnls3(pts: &[CurvePoint], v: &[f64], w: &[f64]) -> Option<Solution> {
         {
             continue;
         }
-        let mut coef = [0.0; 3];
-        let mut cov = [[0.0; 3]; 3];
+        let mut coef = [0.0; TERMS];
+        let mut cov = [[0.0; TERMS]; TERMS];
         for (r, &jr) in idx.iter().enumerate() {
             coef[jr] = x[r];
             for (s, &js) in idx.iter().enumerate() {
@@ -330,7 +346,7 @@ fn nnls3(pts: &[CurvePoint], v: &[f64], w: &[f64]) -> Option<Solution> {
     let mut sol = best?;
     // Excluded terms (coef = 0): give them a variance from a one-term fit to
     // the points, so an upper bound can be quoted.
-    for j in 0..3 {
+    for j in 0..TERMS {
         if sol.coef[j] == 0.0 {
             let mut ata = 0.0;
             for (p, wk) in pts.iter().zip(w) {
@@ -382,6 +398,30 @@ mod tests {
     }
 
     #[test]
+    fn quantization_is_kept_out_of_the_white_noise() {
+        // Integer-scaled stream: Q = 1e-3 rad/s · 0.02 s / √12 … slope −1 first.
+        let (q, n) = (5e-6, 2e-4);
+        let c: Vec<CurvePoint> = (0..14)
+            .map(|e| {
+                let m = 1u64 << e;
+                let tau = m as f64 * 0.02;
+                let var = 3.0 * q * q / (tau * tau) + n * n / tau;
+                CurvePoint {
+                    tau_s: tau,
+                    m,
+                    n_terms: 360_000 - 2 * m + 1,
+                    adev: var.sqrt(),
+                }
+            })
+            .collect();
+        let f = fit_channel(&c).unwrap();
+        assert!((f.quantization.value / q - 1.0).abs() < 1e-6, "{f:?}");
+        assert!((f.white_noise.value / n - 1.0).abs() < 1e-6, "{f:?}");
+        let exact = fit_channel(&model_curve(0.01, 0.002, 1e-4, 0.005, 20, 1_440_000)).unwrap();
+        assert_eq!(exact.quantization.value, 0.0);
+    }
+
+    #[test]
     fn white_only_curve_reports_no_random_walk() {
         let c = model_curve(0.02, 0.0, 0.0, 0.01, 12, 100_000);
         let f = fit_channel(&c).unwrap();
@@ -409,6 +449,7 @@ mod tests {
     #[test]
     fn edf_decreases_with_cluster_size() {
         for t in [
+            NoiseType::WhitePm,
             NoiseType::WhiteFm,
             NoiseType::FlickerFm,
             NoiseType::RandomWalkFm,

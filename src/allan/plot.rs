@@ -110,6 +110,11 @@ fn draw_group<DB: DrawingBackend>(
                     .collect()
             };
             let dashed = color.mix(0.6).stroke_width(1);
+            let q = f.quantization.value;
+            if q > 0.0 {
+                let line_q = line(&|t| 3f64.sqrt() * q / t);
+                chart.draw_series(DashedLineSeries::new(line_q, 6, 4, dashed))?;
+            }
             if n > 0.0 {
                 chart.draw_series(DashedLineSeries::new(line(&|t| n / t.sqrt()), 6, 4, dashed))?;
             }

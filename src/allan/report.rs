@@ -170,6 +170,13 @@ pub fn summary(report: &AllanReport) -> String {
             match report.fits.get(i).and_then(|f| f.as_ref()) {
                 Some(f) => {
                     let _ = writeln!(s, "{}.{a}:", g.name);
+                    if f.quantization.value > 0.0 {
+                        let _ = writeln!(
+                            s,
+                            "  quantization     Q = {}",
+                            fmt_term(&f.quantization, &format!("{}·s", g.unit))
+                        );
+                    }
                     let _ = writeln!(
                         s,
                         "  white noise      N = {}",
