@@ -60,8 +60,10 @@ pub fn bias_random_walk_density(max_drift: f64, horizon_s: f64) -> f64 {
     bias_random_walk_psd(max_drift, horizon_s).sqrt()
 }
 
-/// The four `[imu]` noise keys of the estimator config, SI.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The four `[imu]` noise keys of the estimator config, SI. Serde-ready, so
+/// the estimator config can embed it as its `[imu]` table (unknown keys are
+/// the config's business, hence no `deny_unknown_fields` here).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ImuNoise {
     /// rad/s/√Hz.
     pub gyro_noise_density: f64,
@@ -293,6 +295,9 @@ mod tests {
         let parsed: toml::Table = toml::from_str(&toml).unwrap();
         let v = parsed["imu"]["accel_noise_density"].as_float().unwrap();
         assert!(close(v, 0.01));
+        // The section reads back into the same struct (to the printed 7 digits).
+        let back: ImuNoise = parsed["imu"].clone().try_into().unwrap();
+        assert!((back.gyro_bias_random_walk / r.imu.gyro_bias_random_walk - 1.0).abs() < 1e-6);
         let bad = run_noise(NoiseInputs {
             drift_horizon_s: 0.0,
             ..inputs
