@@ -488,6 +488,18 @@ mod tests {
     }
 
     #[test]
+    fn a_wrong_rate_is_warned_about() {
+        let s = (0..20_000u64).map(|i| imu(i * 5_000, ((i * 7919) % 13) as f64 * 1e-4, 0.0));
+        let opts = AllanOptions {
+            rate_hz: Some(100.0),
+            ..AllanOptions::default()
+        };
+        let r = run_allan(s, &opts).unwrap();
+        assert!(r.timing.irregular > 9_000, "{:?}", r.timing);
+        assert!(report::summary(&r).contains("WARNING"));
+    }
+
+    #[test]
     fn short_record_is_refused_with_the_needed_length() {
         let s = (0..1000u64).map(|i| imu(i * 10_000, 0.0, 0.0));
         let e = run_allan(s, &AllanOptions::default()).unwrap_err();

@@ -164,6 +164,16 @@ pub fn summary(report: &AllanReport) -> String {
         t.not_advancing,
         t.reboots
     );
+    if t.samples > 0 && t.irregular * 10 > t.samples {
+        let _ = writeln!(
+            s,
+            "WARNING: {:.0} % of the intervals differ from 1/{:.2} Hz by more than 25 %: \
+             the rate is wrong or the stream is uneven, and the curve's τ axis is not to be trusted \
+             (pass the true rate, or record over a better link)",
+            100.0 * t.irregular as f64 / t.samples as f64,
+            report.rate_hz
+        );
+    }
     let mut i = 0;
     for g in report.sensor.groups() {
         for a in g.axes {
