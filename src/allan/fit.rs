@@ -7,9 +7,12 @@
 //!          ↑ quantization (−1)  ↑ white (−½ slope)  ↑ bias instability (flat)  ↑ rate random walk (+½ slope)
 //! ```
 //!
-//! * `Q` (quantization noise, unit·s) matters for integer-scaled streams
-//!   (SCALED_IMU in mrad/s and mg); it enters the fit only where the curve
-//!   asks for it, so that it does not inflate `N`;
+//! * `Q` (quantization noise, unit·s: slope −1) — angle/velocity
+//!   quantization of integrating sensors, and high-frequency periodic content
+//!   (vibration lines) also fall as 1/τ. It enters the fit only where the
+//!   curve asks for it, so that such content does not inflate `N`. (Rounding
+//!   each *rate* sample, e.g. SCALED_IMU's integer mrad/s, is white instead: it
+//!   adds `q² τ0 / 12` to `N²`, and the filter does see it.)
 //! * `N` (white noise density, angle/velocity random walk) is the value at
 //!   τ = 1 s of the −½ line `σ = N/√τ`;
 //! * `B` (bias instability) is the flat floor, `σ_flat = 0.664 B`; the plain
