@@ -408,8 +408,16 @@ impl Config {
         )?;
         let o = &self.output;
         v.one_of("output.message", &o.message, &["odometry", "vision"])?;
-        v.one_of("output.autopilot", &o.autopilot, &["auto", "px4", "ardupilot"])?;
-        v.one_of("output.mode", &o.mode, &["full", "velocity_attitude", "attitude"])?;
+        v.one_of(
+            "output.autopilot",
+            &o.autopilot,
+            &["auto", "px4", "ardupilot"],
+        )?;
+        v.one_of(
+            "output.mode",
+            &o.mode,
+            &["full", "velocity_attitude", "attitude"],
+        )?;
         v.one_of(
             "output.estimator_type",
             &o.estimator_type,

@@ -6,6 +6,7 @@
 //! (`estimator`, which knows nothing of MAVLink) → estimate → outgoing MAVLink
 //! or CSV (`output`). `pipeline` is the one path shared by live runs and replay.
 
+pub mod allan;
 pub mod cli;
 pub mod config;
 pub mod decode;
@@ -13,6 +14,7 @@ pub mod estimator;
 pub mod fixture;
 pub mod frame;
 pub mod link;
+pub mod noise;
 pub mod output;
 pub mod pipeline;
 pub mod replay;
