@@ -1,0 +1,340 @@
+//! Running the mock autopilot on a real UDP link (tokio), in real time or
+//! faster (`speed` = simulated seconds per wall-clock second), while scoring
+//! what the companion sends back.
+//!
+//! Connection strings: `udpout:HOST:PORT` — bind an ephemeral local port and
+//! send to HOST:PORT (what PX4 SITL does towards a companion), replies are
+//! taken from wherever they come; `udpin:HOST:PORT` — bind HOST:PORT (port 0 =
+//! any; read [`LinkEndpoint::local_addr`]) and wait for the companion's first
+//! datagram before starting the flight (nothing can be sent before a peer is
+//! known; the wait is bounded by `RunOptions::wait_for_peer_s`).
+
+use std::fmt;
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use tokio::net::UdpSocket;
+use tokio::sync::watch;
+use tokio::time::Instant;
+
+use crate::Flavour;
+use crate::autopilot::{Autopilot, AutopilotStats};
+use crate::link::{LinkShaper, LinkStats};
+use crate::live_score::EstimateScore;
+use crate::scenario::Scenario;
+
+/// A UDP socket and (once known) the companion's address.
+#[derive(Debug)]
+pub struct LinkEndpoint {
+    socket: UdpSocket,
+    peer: Option<SocketAddr>,
+}
+
+impl LinkEndpoint {
+    /// Open from a connection string (`udpin:` / `udpout:`).
+    pub async fn open(url: &str) -> anyhow::Result<LinkEndpoint> {
+        let (kind, addr) = url.split_once(':').with_context(|| {
+            format!("connection `{url}`: expected udpin:HOST:PORT or udpout:HOST:PORT")
+        })?;
+        let target: SocketAddr = tokio::net::lookup_host(addr)
+            .await
+            .with_context(|| format!("connection `{url}`: cannot resolve `{addr}`"))?
+            .next()
+            .with_context(|| format!("connection `{url}`: `{addr}` resolves to nothing"))?;
+        match kind {
+            "udpin" => {
+                let socket = UdpSocket::bind(target)
+                    .await
+                    .with_context(|| format!("connection `{url}`: cannot bind {target}"))?;
+                Ok(LinkEndpoint { socket, peer: None })
+            }
+            "udpout" => {
+                let local: SocketAddr = if target.is_ipv4() {
+                    "0.0.0.0:0".parse()?
+                } else {
+                    "[::]:0".parse()?
+                };
+                let socket = UdpSocket::bind(local)
+                    .await
+                    .with_context(|| format!("connection `{url}`: cannot bind a local port"))?;
+                Ok(LinkEndpoint {
+                    socket,
+                    peer: Some(target),
+                })
+            }
+            other => bail!("connection `{url}`: unknown kind `{other}` (use udpin or udpout)"),
+        }
+    }
+
+    /// Use an already bound socket; `peer` = where to send (None: learn it from the first datagram).
+    pub fn from_socket(socket: UdpSocket, peer: Option<SocketAddr>) -> LinkEndpoint {
+        LinkEndpoint { socket, peer }
+    }
+
+    /// The bound local address.
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+}
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Simulated seconds per wall-clock second (> 0).
+    pub speed: f64,
+    /// Stop after this much simulated time (default: the scenario's duration).
+    pub duration_s: Option<f64>,
+    /// Live status, updated about once per simulated second.
+    pub status: Option<watch::Sender<LiveScore>>,
+    /// For `udpin`: how long to wait for the companion's first datagram, wall-clock s.
+    pub wait_for_peer_s: f64,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            speed: 1.0,
+            duration_s: None,
+            status: None,
+            wait_for_peer_s: 30.0,
+        }
+    }
+}
+
+/// Everything measured during a live run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LiveScore {
+    /// Scenario name.
+    pub scenario: String,
+    /// Flavour simulated.
+    pub flavour: Option<Flavour>,
+    /// Simulated time reached, s.
+    pub sim_time_s: f64,
+    /// Autopilot counters (frames sent, received, commands, TIMESYNC answered…).
+    pub autopilot: AutopilotStats,
+    /// Link fault counters.
+    pub link: LinkStats,
+    /// UDP send errors (e.g. nobody listening yet on udpout).
+    pub send_errors: u64,
+    /// PX4 TIMESYNC: converged (≥ 500 accepted exchanges with RTT < 10 ms).
+    pub timesync_converged: bool,
+    /// PX4 TIMESYNC accepted exchanges.
+    pub timesync_accepted: u32,
+    /// PX4 TIMESYNC offset estimate, µs (our clock = companion clock + offset).
+    pub timesync_offset_us: i64,
+    /// PX4 TIMESYNC exchanges refused for RTT ≥ 10 ms.
+    pub timesync_high_rtt: u64,
+    /// Estimate accuracy, latency and acceptance.
+    pub estimates: EstimateScore,
+}
+
+impl LiveScore {
+    fn from_autopilot(
+        ap: &Autopilot,
+        sc: &Scenario,
+        t: f64,
+        link: &LinkShaper,
+        send_errors: u64,
+    ) -> Self {
+        let ts = ap.timesync();
+        LiveScore {
+            scenario: sc.name.clone(),
+            flavour: Some(ap.flavour()),
+            sim_time_s: t,
+            autopilot: ap.stats().clone(),
+            link: link.stats,
+            send_errors,
+            timesync_converged: ts.converged(),
+            timesync_accepted: ts.accepted(),
+            timesync_offset_us: ts.offset_us(),
+            timesync_high_rtt: ts.high_rtt_count,
+            estimates: ap.scorer().score(),
+        }
+    }
+
+    /// One line for a terminal status display.
+    pub fn status_line(&self) -> String {
+        let e = &self.estimates;
+        format!(
+            "t={:6.1}s sent={} rx={} est={} ({:.0} Hz) tilt={:.2}° yaw={:.2}° vel={:.2} m/s lat p50={:.0} ms px4 ok/rej={}/{} ap ok/rej={}/{}",
+            self.sim_time_s,
+            self.autopilot.frames_sent,
+            self.autopilot.rx.by_name.values().sum::<u64>(),
+            e.odometry + e.vision_position + e.vision_speed,
+            e.rate_hz,
+            e.tilt_deg.rms(),
+            e.yaw_deg.rms(),
+            e.vel_mps.rms(),
+            e.latency_ms.0,
+            e.px4.accepted,
+            e.px4.rejected_total(),
+            e.ardupilot.accepted,
+            e.ardupilot.rejected_total(),
+        )
+    }
+}
+
+impl fmt::Display for LiveScore {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "mock autopilot {:?}, scenario `{}`, {:.1} s simulated",
+            self.flavour, self.scenario, self.sim_time_s
+        )?;
+        let a = &self.autopilot;
+        writeln!(
+            f,
+            "sent {} frames ({} bytes); received {:?}; CRC errors {}, unknown {}; send errors {}",
+            a.frames_sent,
+            a.bytes_sent,
+            a.rx.by_name,
+            a.rx.crc_errors,
+            a.rx.unknown_or_bad,
+            self.send_errors
+        )?;
+        writeln!(
+            f,
+            "commands: intervals accepted {}, denied {}, unsupported {}; TIMESYNC answered {}; reboots {}; ignored while rebooting {}",
+            a.intervals_accepted,
+            a.intervals_denied,
+            a.commands_unsupported,
+            a.timesync_answered,
+            a.reboots,
+            a.ignored_while_rebooting
+        )?;
+        writeln!(
+            f,
+            "PX4 timesync: converged {}, {} accepted, offset {} µs, {} high-RTT; PX4 stamp error RMS {:.1} ms",
+            self.timesync_converged,
+            self.timesync_accepted,
+            self.timesync_offset_us,
+            self.timesync_high_rtt,
+            a.px4_stamp_error_ms.rms()
+        )?;
+        writeln!(
+            f,
+            "link: lost {}, duplicated {}, reordered {}, delayed {}",
+            self.link.lost, self.link.duplicated, self.link.reordered, self.link.delayed
+        )?;
+        write!(f, "{}", self.estimates)
+    }
+}
+
+/// Open `url` and run `sc` on it at `speed` for `duration_s` (default: the whole scenario).
+pub async fn run_on_link(
+    sc: &Scenario,
+    flavour: Flavour,
+    url: &str,
+    speed: f64,
+    duration_s: Option<f64>,
+) -> anyhow::Result<LiveScore> {
+    let ep = LinkEndpoint::open(url).await?;
+    run_on_endpoint(
+        sc,
+        flavour,
+        ep,
+        RunOptions {
+            speed,
+            duration_s,
+            ..RunOptions::default()
+        },
+    )
+    .await
+}
+
+/// Run `sc` on an open endpoint.
+pub async fn run_on_endpoint(
+    sc: &Scenario,
+    flavour: Flavour,
+    mut ep: LinkEndpoint,
+    opts: RunOptions,
+) -> anyhow::Result<LiveScore> {
+    if !(opts.speed.is_finite() && opts.speed > 0.0) {
+        bail!(
+            "speed must be > 0 on a link (got {}); to run as fast as possible without a network, record instead",
+            opts.speed
+        );
+    }
+    let mut ap = Autopilot::new(sc, flavour)?;
+    let mut link = LinkShaper::new(&sc.faults, sc.seed);
+    let end_s = opts
+        .duration_s
+        .unwrap_or(f64::INFINITY)
+        .min(sc.duration_s());
+    let mut buf = vec![0u8; 65_536];
+    let mut first: Option<Vec<u8>> = None;
+    if ep.peer.is_none() {
+        let wait = Duration::from_secs_f64(opts.wait_for_peer_s.max(0.0));
+        let (n, from) = tokio::time::timeout(wait, ep.socket.recv_from(&mut buf))
+            .await
+            .with_context(|| {
+                format!(
+                    "no datagram from the companion within {} s on {:?}",
+                    opts.wait_for_peer_s,
+                    ep.socket.local_addr().ok()
+                )
+            })?
+            .context("receiving the first datagram")?;
+        ep.peer = Some(from);
+        first = Some(buf[..n].to_vec());
+    }
+    let Some(mut peer) = ep.peer else {
+        bail!("no peer address");
+    };
+    let start = Instant::now();
+    let sim_now = |start: Instant| start.elapsed().as_secs_f64() * opts.speed;
+    let mut send_errors = 0u64;
+    if let Some(d) = first {
+        ap.handle(&d, 0.0, &mut |t, b: &[u8]| link.push(t, b));
+    }
+    let mut next_status = 0.0;
+    loop {
+        let now = sim_now(start).min(end_s);
+        while let Some(t) = ap.next_tick_s() {
+            if t > now {
+                break;
+            }
+            ap.step(&mut |t, b: &[u8]| link.push(t, b));
+        }
+        while let Some((_, bytes)) = link.pop_due(now) {
+            if ep.socket.send_to(&bytes, peer).await.is_err() {
+                send_errors += 1;
+            }
+        }
+        if let Some(tx) = &opts.status
+            && now >= next_status
+        {
+            next_status = now + 1.0;
+            let _ = tx.send(LiveScore::from_autopilot(&ap, sc, now, &link, send_errors));
+        }
+        let finished = ap.next_tick_s().is_none_or(|t| t > end_s);
+        if finished && link.next_arrival_s().is_none_or(|a| a > end_s) {
+            break;
+        }
+        let next_event = [ap.next_tick_s(), link.next_arrival_s()]
+            .into_iter()
+            .flatten()
+            .fold(end_s, f64::min);
+        let deadline = start + Duration::from_secs_f64((next_event / opts.speed).max(0.0));
+        tokio::select! {
+            _ = tokio::time::sleep_until(deadline) => {}
+            r = ep.socket.recv_from(&mut buf) => {
+                if let Ok((n, from)) = r {
+                    // A udpin peer may move (new companion process): follow it.
+                    if from != peer && ep.peer.is_some() && n > 0 {
+                        peer = from;
+                    }
+                    let t = sim_now(start).min(end_s);
+                    ap.handle(&buf[..n], t, &mut |t, b: &[u8]| link.push(t, b));
+                }
+            }
+        }
+    }
+    let final_t = sim_now(start).min(end_s);
+    let score = LiveScore::from_autopilot(&ap, sc, final_t, &link, send_errors);
+    if let Some(tx) = &opts.status {
+        let _ = tx.send(score.clone());
+    }
+    Ok(score)
+}

@@ -1,0 +1,194 @@
+//! Which messages the mock autopilot streams, at what interval, and how
+//! MAV_CMD_SET_MESSAGE_INTERVAL changes that: param2 > 0 is the interval in µs,
+//! 0 restores the default, −1 (any negative) stops the stream. Only the
+//! messages the real autopilot would stream by default start on (ArduPilot
+//! sends no HIGHRES_IMU until asked). A reboot restores the defaults.
+
+use mavlink::dialects::common::MavResult;
+
+use crate::Flavour;
+use crate::scenario::Scenario;
+
+/// Message ids used here.
+pub mod id {
+    pub const HEARTBEAT: u32 = 0;
+    pub const SYSTEM_TIME: u32 = 2;
+    pub const GPS_RAW_INT: u32 = 24;
+    pub const SCALED_IMU: u32 = 26;
+    pub const RAW_IMU: u32 = 27;
+    pub const SCALED_PRESSURE: u32 = 29;
+    pub const ATTITUDE: u32 = 30;
+    pub const ATTITUDE_QUATERNION: u32 = 31;
+    pub const LOCAL_POSITION_NED: u32 = 32;
+    pub const HIGHRES_IMU: u32 = 105;
+    pub const TIMESYNC: u32 = 111;
+    pub const SCALED_IMU2: u32 = 116;
+}
+
+#[derive(Debug, Clone)]
+struct Entry {
+    id: u32,
+    default_us: Option<u64>,
+    interval_us: Option<u64>,
+    next_due_us: u64,
+}
+
+/// The stream schedule of one autopilot.
+#[derive(Debug, Clone)]
+pub struct StreamTable {
+    entries: Vec<Entry>,
+}
+
+fn us(hz: f64) -> Option<u64> {
+    Some((1e6 / hz).round() as u64)
+}
+
+impl StreamTable {
+    /// The default streams of `flavour` for scenario `sc`.
+    pub fn new(flavour: Flavour, sc: &Scenario) -> Self {
+        let imu = us(sc.imu_rate_hz(flavour));
+        let baro = us(sc.baro.rate_hz);
+        let gps = us(sc.gps.rate_hz);
+        let list: Vec<(u32, Option<u64>)> = match flavour {
+            Flavour::Px4 => vec![
+                (id::HEARTBEAT, us(1.0)),
+                (id::SYSTEM_TIME, us(1.0)),
+                (id::GPS_RAW_INT, gps),
+                (id::SCALED_IMU, None),
+                (id::SCALED_PRESSURE, baro),
+                (id::ATTITUDE, us(50.0)),
+                (id::ATTITUDE_QUATERNION, us(50.0)),
+                (id::LOCAL_POSITION_NED, us(30.0)),
+                (id::HIGHRES_IMU, imu),
+                (id::TIMESYNC, us(10.0)),
+            ],
+            Flavour::ArduPilot => vec![
+                (id::HEARTBEAT, us(1.0)),
+                (id::SYSTEM_TIME, us(1.0)),
+                (id::GPS_RAW_INT, gps),
+                (id::SCALED_IMU, imu),
+                (id::RAW_IMU, imu),
+                (id::SCALED_PRESSURE, baro),
+                (id::ATTITUDE, us(10.0)),
+                (id::LOCAL_POSITION_NED, us(10.0)),
+                (id::HIGHRES_IMU, None),
+                (id::SCALED_IMU2, imu),
+            ],
+        };
+        Self {
+            entries: list
+                .into_iter()
+                .map(|(id, d)| Entry {
+                    id,
+                    default_us: d,
+                    interval_us: d,
+                    next_due_us: 0,
+                })
+                .collect(),
+        }
+    }
+
+    /// Back to the defaults (reboot).
+    pub fn reset(&mut self) {
+        for e in &mut self.entries {
+            e.interval_us = e.default_us;
+            e.next_due_us = 0;
+        }
+    }
+
+    /// Whether message `id` may be sent at boot time `now_us` (with `tol_us`
+    /// slack for data-driven messages); advances its schedule when it may.
+    pub fn due(&mut self, id: u32, now_us: u64, tol_us: u64) -> bool {
+        let Some(e) = self.entries.iter_mut().find(|e| e.id == id) else {
+            return false;
+        };
+        let Some(iv) = e.interval_us else {
+            return false;
+        };
+        if now_us + tol_us < e.next_due_us {
+            return false;
+        }
+        e.next_due_us = e.next_due_us.saturating_add(iv);
+        if e.next_due_us + tol_us <= now_us || e.next_due_us > now_us + 2 * iv {
+            e.next_due_us = now_us + iv;
+        }
+        true
+    }
+
+    /// Handle MAV_CMD_SET_MESSAGE_INTERVAL(param1 = id, param2 = interval µs).
+    pub fn set_interval(&mut self, id: f32, interval_us: f32, now_us: u64) -> MavResult {
+        if !(id.is_finite() && interval_us.is_finite()) || id < 0.0 {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        let id = id as u32;
+        let Some(e) = self.entries.iter_mut().find(|e| e.id == id) else {
+            return MavResult::MAV_RESULT_DENIED;
+        };
+        e.interval_us = if interval_us < 0.0 {
+            None
+        } else if interval_us == 0.0 {
+            e.default_us
+        } else {
+            Some((interval_us as u64).max(1000))
+        };
+        e.next_due_us = now_us;
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// Current interval of `id`: `None` = not supported, `Some(None)` = off.
+    pub fn interval_us(&self, id: u32) -> Option<Option<u64>> {
+        self.entries
+            .iter()
+            .find(|e| e.id == id)
+            .map(|e| e.interval_us)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interval_semantics_follow_the_spec() {
+        let sc = Scenario::load("survey").unwrap();
+        let mut t = StreamTable::new(Flavour::ArduPilot, &sc);
+        assert_eq!(
+            t.interval_us(id::HIGHRES_IMU),
+            Some(None),
+            "ArduPilot: off by default"
+        );
+        assert_eq!(
+            t.set_interval(105.0, 10_000.0, 0),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(t.interval_us(id::HIGHRES_IMU), Some(Some(10_000)));
+        t.set_interval(105.0, -1.0, 0);
+        assert_eq!(t.interval_us(id::HIGHRES_IMU), Some(None));
+        t.set_interval(26.0, 100_000.0, 0);
+        t.set_interval(26.0, 0.0, 0);
+        assert_eq!(
+            t.interval_us(id::SCALED_IMU),
+            Some(Some(20_000)),
+            "0 = default"
+        );
+        assert_eq!(
+            t.set_interval(9999.0, 1000.0, 0),
+            MavResult::MAV_RESULT_DENIED
+        );
+        t.set_interval(26.0, 100_000.0, 0);
+        t.reset();
+        assert_eq!(t.interval_us(id::SCALED_IMU), Some(Some(20_000)));
+    }
+
+    #[test]
+    fn due_keeps_the_requested_rate() {
+        let sc = Scenario::load("survey").unwrap();
+        let mut t = StreamTable::new(Flavour::Px4, &sc);
+        t.set_interval(105.0, 10_000.0, 0);
+        // 200 Hz samples, 100 Hz requested: every other one.
+        let sent = (0..200u64)
+            .filter(|k| t.due(id::HIGHRES_IMU, k * 5000, 2500))
+            .count();
+        assert_eq!(sent, 100);
+    }
+}

@@ -1,0 +1,90 @@
+//! ArduPilot-style IMU messages: SCALED_IMU / SCALED_IMU2 (boot ms) and
+//! RAW_IMU (boot µs), all in ArduPilot's units — acceleration in mG, rates in
+//! mrad/s, field in mgauss — as i16 (saturating), temperature in c°C.
+
+use mavlink::dialects::common::{MavMessage, RAW_IMU_DATA, SCALED_IMU_DATA, SCALED_IMU2_DATA};
+use nalgebra::Vector3;
+
+use crate::sensors::imu::ImuReading;
+
+const G0: f64 = 9.806_65;
+
+fn sat(x: f64) -> i16 {
+    x.round().clamp(i16::MIN as f64, i16::MAX as f64) as i16
+}
+
+/// The nine scaled fields `[acc mG; gyro mrad/s; mag mgauss]`.
+pub fn scaled_fields(imu: &ImuReading, mag_gauss: &Vector3<f64>) -> [i16; 9] {
+    let a = imu.accel_mps2 / G0 * 1000.0;
+    let w = imu.gyro_radps * 1000.0;
+    let m = mag_gauss * 1000.0;
+    [
+        sat(a.x),
+        sat(a.y),
+        sat(a.z),
+        sat(w.x),
+        sat(w.y),
+        sat(w.z),
+        sat(m.x),
+        sat(m.y),
+        sat(m.z),
+    ]
+}
+
+/// IMU temperature reported, c°C.
+const TEMP_CDEG: i16 = 4500;
+
+/// SCALED_IMU (first IMU).
+pub fn scaled_imu(boot_us: u64, imu: &ImuReading, mag_gauss: &Vector3<f64>) -> MavMessage {
+    let f = scaled_fields(imu, mag_gauss);
+    MavMessage::SCALED_IMU(SCALED_IMU_DATA {
+        time_boot_ms: (boot_us / 1000) as u32,
+        xacc: f[0],
+        yacc: f[1],
+        zacc: f[2],
+        xgyro: f[3],
+        ygyro: f[4],
+        zgyro: f[5],
+        xmag: f[6],
+        ymag: f[7],
+        zmag: f[8],
+        temperature: TEMP_CDEG,
+    })
+}
+
+/// SCALED_IMU2 (second IMU).
+pub fn scaled_imu2(boot_us: u64, imu: &ImuReading, mag_gauss: &Vector3<f64>) -> MavMessage {
+    let f = scaled_fields(imu, mag_gauss);
+    MavMessage::SCALED_IMU2(SCALED_IMU2_DATA {
+        time_boot_ms: (boot_us / 1000) as u32,
+        xacc: f[0],
+        yacc: f[1],
+        zacc: f[2],
+        xgyro: f[3],
+        ygyro: f[4],
+        zgyro: f[5],
+        xmag: f[6],
+        ymag: f[7],
+        zmag: f[8],
+        temperature: TEMP_CDEG,
+    })
+}
+
+/// RAW_IMU (first IMU; ArduPilot fills it with the same scaled units).
+pub fn raw_imu(boot_us: u64, imu: &ImuReading, mag_gauss: &Vector3<f64>) -> MavMessage {
+    let f = scaled_fields(imu, mag_gauss);
+    MavMessage::RAW_IMU(RAW_IMU_DATA {
+        time_usec: boot_us,
+        xacc: f[0],
+        yacc: f[1],
+        zacc: f[2],
+        xgyro: f[3],
+        ygyro: f[4],
+        zgyro: f[5],
+        xmag: f[6],
+        ymag: f[7],
+        zmag: f[8],
+        id: 0,
+        temperature: TEMP_CDEG,
+    })
+}

@@ -1,0 +1,194 @@
+//! Message builders both flavours share (common-dialect units converted here,
+//! once: SI inside, MAVLink units on the wire).
+
+use mavlink::dialects::common::*;
+use nalgebra::Vector3;
+
+use crate::sensors::baro::BaroReading;
+use crate::sensors::gps::GpsFix;
+use crate::sensors::onboard::OnboardEstimate;
+
+/// HEARTBEAT of the autopilot.
+pub fn heartbeat(
+    autopilot: MavAutopilot,
+    fixed_wing: bool,
+    armed: bool,
+    booting: bool,
+) -> MavMessage {
+    let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
+    if armed {
+        base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+    }
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: if fixed_wing {
+            MavType::MAV_TYPE_FIXED_WING
+        } else {
+            MavType::MAV_TYPE_QUADROTOR
+        },
+        autopilot,
+        base_mode: base,
+        system_status: if booting {
+            MavState::MAV_STATE_BOOT
+        } else if armed {
+            MavState::MAV_STATE_ACTIVE
+        } else {
+            MavState::MAV_STATE_STANDBY
+        },
+        mavlink_version: 3,
+    })
+}
+
+/// SYSTEM_TIME: UNIX µs and boot ms.
+pub fn system_time(unix_us: u64, boot_us: u64) -> MavMessage {
+    MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+        time_unix_usec: unix_us,
+        time_boot_ms: (boot_us / 1000) as u32,
+    })
+}
+
+/// SCALED_PRESSURE: hPa and c°C.
+pub fn scaled_pressure(boot_us: u64, b: &BaroReading) -> MavMessage {
+    MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA {
+        time_boot_ms: (boot_us / 1000) as u32,
+        press_abs: (b.pressure_pa / 100.0) as f32,
+        press_diff: 0.0,
+        temperature: (b.temperature_c * 100.0).round() as i16,
+        temperature_press_diff: 0,
+    })
+}
+
+/// GPS_RAW_INT with the given `time_usec` (boot or UNIX, per flavour):
+/// degE7, mm MSL, cm/s ground speed, cdeg course, mm and mm/s accuracies.
+pub fn gps_raw_int(time_usec: u64, f: &GpsFix) -> MavMessage {
+    let ground = f.vel_ned_mps.xy().norm();
+    let cog = if ground > 0.2 {
+        (f.vel_ned_mps
+            .y
+            .atan2(f.vel_ned_mps.x)
+            .to_degrees()
+            .rem_euclid(360.0)
+            * 100.0)
+            .round() as u16
+            % 36000
+    } else {
+        u16::MAX
+    };
+    let (lat, lon, alt) = if f.has_fix {
+        (
+            (f.geo.lat_rad.to_degrees() * 1e7).round() as i32,
+            (f.geo.lon_rad.to_degrees() * 1e7).round() as i32,
+            (f.geo.height_m * 1000.0).round() as i32,
+        )
+    } else {
+        (0, 0, 0)
+    };
+    MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+        time_usec,
+        lat,
+        lon,
+        alt,
+        eph: if f.has_fix { 80 } else { u16::MAX },
+        epv: if f.has_fix { 120 } else { u16::MAX },
+        vel: if f.has_fix {
+            (ground * 100.0).round().min(65534.0) as u16
+        } else {
+            u16::MAX
+        },
+        cog: if f.has_fix { cog } else { u16::MAX },
+        fix_type: if f.has_fix {
+            GpsFixType::GPS_FIX_TYPE_3D_FIX
+        } else {
+            GpsFixType::GPS_FIX_TYPE_NO_FIX
+        },
+        satellites_visible: f.satellites,
+        // Geoid undulation is taken as zero in the simulator.
+        alt_ellipsoid: alt,
+        h_acc: (f.h_acc_m * 1000.0).round() as u32,
+        v_acc: (f.v_acc_m * 1000.0).round() as u32,
+        vel_acc: (f.vel_acc_mps * 1000.0).round() as u32,
+        hdg_acc: 0,
+        yaw: 0,
+    })
+}
+
+/// ATTITUDE from the onboard estimate (rad, rad/s).
+pub fn attitude(boot_us: u64, e: &OnboardEstimate) -> MavMessage {
+    let (roll, pitch, yaw) = e.q_nb.euler_angles();
+    MavMessage::ATTITUDE(ATTITUDE_DATA {
+        time_boot_ms: (boot_us / 1000) as u32,
+        roll: roll as f32,
+        pitch: pitch as f32,
+        yaw: yaw as f32,
+        rollspeed: e.rates_b_radps.x as f32,
+        pitchspeed: e.rates_b_radps.y as f32,
+        yawspeed: e.rates_b_radps.z as f32,
+    })
+}
+
+/// ATTITUDE_QUATERNION from the onboard estimate (w, x, y, z).
+pub fn attitude_quaternion(boot_us: u64, e: &OnboardEstimate) -> MavMessage {
+    let q = e.q_nb.into_inner();
+    MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+        time_boot_ms: (boot_us / 1000) as u32,
+        q1: q.w as f32,
+        q2: q.i as f32,
+        q3: q.j as f32,
+        q4: q.k as f32,
+        rollspeed: e.rates_b_radps.x as f32,
+        pitchspeed: e.rates_b_radps.y as f32,
+        yawspeed: e.rates_b_radps.z as f32,
+        repr_offset_q: [0.0; 4],
+    })
+}
+
+/// LOCAL_POSITION_NED from the onboard estimate (origin = scenario start).
+pub fn local_position_ned(boot_us: u64, e: &OnboardEstimate) -> MavMessage {
+    let p: Vector3<f64> = e.pos_ned_m;
+    let v: Vector3<f64> = e.vel_ned_mps;
+    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        time_boot_ms: (boot_us / 1000) as u32,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+    })
+}
+
+/// TIMESYNC (request: tc1 = 0; response: tc1 = our clock).
+pub fn timesync(tc1: i64, ts1: i64, target_system: u8, target_component: u8) -> MavMessage {
+    MavMessage::TIMESYNC(TIMESYNC_DATA {
+        tc1,
+        ts1,
+        target_system,
+        target_component,
+    })
+}
+
+/// COMMAND_ACK.
+pub fn command_ack(
+    command: MavCmd,
+    result: MavResult,
+    target_system: u8,
+    target_component: u8,
+) -> MavMessage {
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command,
+        result,
+        progress: 0,
+        result_param2: 0,
+        target_system,
+        target_component,
+    })
+}
+
+/// MESSAGE_INTERVAL (answer to MAV_CMD_GET_MESSAGE_INTERVAL): −1 = off.
+pub fn message_interval(message_id: u32, interval_us: i32) -> MavMessage {
+    MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+        interval_us,
+        message_id: message_id as u16,
+    })
+}
