@@ -666,6 +666,84 @@ mod tests {
     }
 
     #[test]
+    fn sensor_faults_show_on_the_wire() {
+        let mut sc = Scenario::load("survey").unwrap();
+        sc.faults = vec![
+            Fault::ImuDropout {
+                start_s: 1.0,
+                end_s: 1.5,
+            },
+            Fault::MagDisturbance {
+                start_s: 2.0,
+                end_s: 3.0,
+                field_body_gauss: [0.5, 0.0, 0.0],
+            },
+            Fault::AccelClip {
+                start_s: 3.0,
+                end_s: 4.0,
+                range_mps2: 5.0,
+            },
+        ];
+        let mut ap = Autopilot::new(&sc, Flavour::Px4).unwrap();
+        let msgs = collect(&mut ap, 5.0);
+        let boot0 = sc.location.boot_time_at_start_s;
+        let (mut mag_in, mut mag_out) = (vec![], vec![]);
+        for m in &msgs {
+            if let MavMessage::HIGHRES_IMU(h) = &m.msg {
+                let t = h.time_usec as f64 * 1e-6 - boot0;
+                assert!(
+                    !(1.0..1.5).contains(&(t + 1e-9)),
+                    "IMU sample during dropout at {t}"
+                );
+                if (3.0..4.0).contains(&t) {
+                    assert!(h.zacc >= -5.0, "clipped at 5 m/s²: {}", h.zacc);
+                }
+                if h.fields_updated.bits() & 0x40 != 0 {
+                    if (2.0..3.0).contains(&t) {
+                        mag_in.push(h.xmag)
+                    } else if t < 1.0 {
+                        mag_out.push(h.xmag)
+                    }
+                }
+            }
+        }
+        assert_eq!(ap.stats().imu_dropped, 100);
+        assert!(ap.stats().imu_clipped >= 190);
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+        assert!((mean(&mag_in) - mean(&mag_out) - 0.5).abs() < 0.01);
+    }
+
+    /// ArduPilot stamps GPS with UNIX time; SYSTEM_TIME maps it onto the boot
+    /// clock, landing `latency_ms` before the message's arrival.
+    #[test]
+    fn ardupilot_gps_time_maps_through_system_time() {
+        let sc = Scenario::load("survey").unwrap();
+        let mut ap = Autopilot::new(&sc, Flavour::ArduPilot).unwrap();
+        let msgs = collect(&mut ap, 3.0);
+        let mut unix_minus_boot = None;
+        let mut last_imu_boot_us = 0u64;
+        let mut checked = 0;
+        for m in &msgs {
+            match &m.msg {
+                MavMessage::SYSTEM_TIME(s) => {
+                    unix_minus_boot = Some(s.time_unix_usec as i64 - s.time_boot_ms as i64 * 1000)
+                }
+                MavMessage::RAW_IMU(r) => last_imu_boot_us = r.time_usec,
+                MavMessage::GPS_RAW_INT(g) => {
+                    if let Some(off) = unix_minus_boot {
+                        let valid_boot = g.time_usec as i64 - off;
+                        let lag_ms = (last_imu_boot_us as i64 - valid_boot) as f64 / 1000.0;
+                        assert!((lag_ms - sc.gps.latency_ms).abs() <= 1.0, "{lag_ms}");
+                        checked += 1;
+                    }
+                }
+                _ => {}
+            }
+        }
+        assert!(checked >= 10);
+    }
+
+    #[test]
     fn reboot_restarts_the_boot_clock_and_the_defaults() {
         let mut sc = Scenario::load("survey").unwrap();
         sc.faults = vec![Fault::Reboot {

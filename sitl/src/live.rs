@@ -338,3 +338,183 @@ pub async fn run_on_endpoint(
     }
     Ok(score)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::{FrameWriter, RxStats, parse_datagram};
+    use mavlink::dialects::common::*;
+    use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+    /// A minimal companion over real UDP: asks for HIGHRES_IMU at 100 Hz,
+    /// answers TIMESYNC with the autopilot's own clock, and sends ODOMETRY
+    /// built from the autopilot's ATTITUDE_QUATERNION / LOCAL_POSITION_NED.
+    async fn companion(sock: UdpSocket, wall_limit: Duration) -> (u64, u64, u64) {
+        let mut w = FrameWriter::default();
+        let mut buf = vec![0u8; 4096];
+        let mut stats = RxStats::default();
+        let (mut acks, mut highres, mut odom_sent) = (0u64, 0u64, 0u64);
+        let mut asked = false;
+        let (mut q, mut last_imu_us) = (None, 0u64);
+        let deadline = Instant::now() + wall_limit;
+        loop {
+            let Ok(Ok((n, from))) = tokio::time::timeout_at(
+                deadline.min(Instant::now() + Duration::from_secs(2)),
+                sock.recv_from(&mut buf),
+            )
+            .await
+            else {
+                break;
+            };
+            let mut msgs = vec![];
+            parse_datagram(&buf[..n], &mut stats, &mut msgs);
+            for m in msgs {
+                let reply = match m.msg {
+                    MavMessage::HEARTBEAT(_) if !asked => {
+                        asked = true;
+                        Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                            param1: 105.0,
+                            param2: 10_000.0,
+                            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                            target_system: 1,
+                            target_component: 1,
+                            ..COMMAND_LONG_DATA::default()
+                        }))
+                    }
+                    MavMessage::COMMAND_ACK(a) => {
+                        assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+                        acks += 1;
+                        None
+                    }
+                    MavMessage::HIGHRES_IMU(h) => {
+                        highres += 1;
+                        last_imu_us = h.time_usec;
+                        None
+                    }
+                    MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
+                        Some(MavMessage::TIMESYNC(TIMESYNC_DATA {
+                            tc1: t.ts1,
+                            ts1: t.ts1,
+                            target_system: 1,
+                            target_component: 1,
+                        }))
+                    }
+                    MavMessage::ATTITUDE_QUATERNION(a) => {
+                        q = Some(UnitQuaternion::from_quaternion(Quaternion::new(
+                            a.q1 as f64,
+                            a.q2 as f64,
+                            a.q3 as f64,
+                            a.q4 as f64,
+                        )));
+                        None
+                    }
+                    MavMessage::LOCAL_POSITION_NED(p) if q.is_some() && last_imu_us > 0 => {
+                        let q = q.unwrap_or_default();
+                        let v_b = q.inverse() * Vector3::new(p.vx as f64, p.vy as f64, p.vz as f64);
+                        let qq = q.into_inner();
+                        odom_sent += 1;
+                        Some(MavMessage::ODOMETRY(ODOMETRY_DATA {
+                            time_usec: last_imu_us,
+                            x: p.x,
+                            y: p.y,
+                            z: p.z,
+                            q: [qq.w as f32, qq.i as f32, qq.j as f32, qq.k as f32],
+                            vx: v_b.x as f32,
+                            vy: v_b.y as f32,
+                            vz: v_b.z as f32,
+                            frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+                            child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+                            estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO,
+                            quality: 80,
+                            ..ODOMETRY_DATA::default()
+                        }))
+                    }
+                    _ => None,
+                };
+                if let Some(r) = reply {
+                    let _ = sock.send_to(&w.encode(&r), from).await;
+                }
+            }
+        }
+        (acks, highres, odom_sent)
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn px4_mock_talks_to_a_companion_over_udp() {
+        let comp = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let addr = comp.local_addr().unwrap();
+        let sc = Scenario::load("survey").unwrap();
+        let ep = LinkEndpoint::open(&format!("udpout:{addr}")).await.unwrap();
+        let (tx, rx) = watch::channel(LiveScore::default());
+        let opts = RunOptions {
+            speed: 20.0,
+            duration_s: Some(30.0),
+            status: Some(tx),
+            ..RunOptions::default()
+        };
+        let (score, (acks, highres, odom_sent)) = tokio::join!(
+            run_on_endpoint(&sc, Flavour::Px4, ep, opts),
+            companion(comp, Duration::from_secs(20))
+        );
+        let score = score.unwrap();
+        assert!(rx.borrow().sim_time_s > 29.0);
+        assert_eq!(acks, 1);
+        assert_eq!(score.autopilot.intervals_accepted, 1);
+        // 100 Hz after the request (2 s of 200 Hz at most before it).
+        assert!((2900..3500).contains(&highres), "{highres}");
+        let e = &score.estimates;
+        assert!(
+            odom_sent > 600 && e.odometry + 10 >= odom_sent,
+            "{odom_sent} sent, {}",
+            e.odometry
+        );
+        assert_eq!(e.px4.rejected_total(), 0, "{:?}", e.px4.rejected);
+        assert!(
+            e.ardupilot
+                .rejected
+                .contains_key("odometry_not_local_frd_body_frd")
+        );
+        // The companion echoes the onboard estimate: errors of its size.
+        assert!(e.tilt_deg.rms() < 1.0 && e.yaw_deg.rms() < 4.0, "{e}");
+        assert!(e.vel_mps.rms() < 0.3, "{e}");
+        assert!(score.autopilot.timesync_answered == 0);
+        // Every TIMESYNC answer went through PX4's filter; at 20× speed many round
+        // trips exceed 10 ms of simulated time, so convergence is not asserted here
+        // (the filter itself is tested in `timesync`).
+        let answers = score
+            .autopilot
+            .rx
+            .by_name
+            .get("TIMESYNC")
+            .copied()
+            .unwrap_or(0);
+        assert!(answers > 200, "{score}");
+        assert_eq!(
+            score.timesync_accepted as u64 + score.timesync_high_rtt,
+            answers,
+            "{score}"
+        );
+        if score.timesync_accepted > 0 {
+            assert!(score.timesync_offset_us.abs() < 20_000, "{score}");
+        }
+        assert!(score.to_string().contains("PX4: accepted"));
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn speed_zero_is_refused_with_a_hint() {
+        let sc = Scenario::load("survey").unwrap();
+        let ep = LinkEndpoint::open("udpout:127.0.0.1:9").await.unwrap();
+        let e = run_on_endpoint(
+            &sc,
+            Flavour::Px4,
+            ep,
+            RunOptions {
+                speed: 0.0,
+                ..RunOptions::default()
+            },
+        )
+        .await
+        .unwrap_err();
+        assert!(e.to_string().contains("record"), "{e}");
+    }
+}

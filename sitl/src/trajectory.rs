@@ -357,6 +357,26 @@ mod tests {
         }
     }
 
+    /// Flights that take off from the ground come back down to it and stop.
+    #[test]
+    fn ground_flights_land_where_they_took_off_height() {
+        for name in ["survey", "figure8", "cruise"] {
+            let sc = Scenario::load(name).unwrap();
+            let tr = Trajectory::new(&sc).unwrap();
+            let end = tr.eval(sc.duration_s());
+            assert!(
+                end.pos_ned_m.z.abs() < 0.01,
+                "{name}: ends at z = {}",
+                end.pos_ned_m.z
+            );
+            assert!(end.vel_ned_mps.norm() < 1e-9, "{name}");
+            let lowest = (0..(sc.duration_s() * 10.0) as usize)
+                .map(|k| tr.eval(k as f64 / 10.0).pos_ned_m.z)
+                .fold(f64::MIN, f64::max);
+            assert!(lowest < 0.01, "{name}: goes below ground ({lowest})");
+        }
+    }
+
     #[test]
     fn turn_keeps_speed_and_turns_the_course() {
         let sc = Scenario::from_toml_str(

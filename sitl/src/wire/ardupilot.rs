@@ -88,3 +88,34 @@ pub fn raw_imu(boot_us: u64, imu: &ImuReading, mag_gauss: &Vector3<f64>) -> MavM
         temperature: TEMP_CDEG,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::{FrameWriter, RxStats, parse_datagram};
+
+    #[test]
+    fn scaled_units_are_mg_mrad_mgauss_and_saturate() {
+        let imu = ImuReading {
+            gyro_radps: Vector3::new(0.1, -0.0125, 40.0),
+            accel_mps2: Vector3::new(G0 * 0.5, 0.0, -G0),
+            clipped: false,
+        };
+        let mag = Vector3::new(0.2, -0.05, 0.431);
+        let bytes = FrameWriter::default().encode(&scaled_imu(1_234_567, &imu, &mag));
+        let mut out = vec![];
+        parse_datagram(&bytes, &mut RxStats::default(), &mut out);
+        let MavMessage::SCALED_IMU(s) = &out[0].msg else {
+            panic!()
+        };
+        assert_eq!(s.time_boot_ms, 1234);
+        assert_eq!((s.xacc, s.yacc, s.zacc), (500, 0, -1000));
+        assert_eq!((s.xgyro, s.ygyro), (100, -13));
+        assert_eq!(s.zgyro, i16::MAX, "40 rad/s saturates the i16");
+        assert_eq!((s.xmag, s.ymag, s.zmag), (200, -50, 431));
+        let MavMessage::RAW_IMU(r) = raw_imu(1_234_567, &imu, &mag) else {
+            panic!()
+        };
+        assert_eq!(r.time_usec, 1_234_567);
+    }
+}

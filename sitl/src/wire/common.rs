@@ -192,3 +192,75 @@ pub fn message_interval(message_id: u32, interval_us: i32) -> MavMessage {
         message_id: message_id as u16,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geodesy::Geodetic;
+    use crate::wire::{FrameWriter, RxStats, parse_datagram};
+
+    fn round_trip(m: &MavMessage) -> MavMessage {
+        let bytes = FrameWriter::default().encode(m);
+        let mut out = vec![];
+        parse_datagram(&bytes, &mut RxStats::default(), &mut out);
+        out.pop().map(|r| r.msg).expect("one message")
+    }
+
+    /// Hand-checked units: degE7, mm MSL, cm/s, cdeg, mm and mm/s accuracies.
+    #[test]
+    fn gps_raw_int_units() {
+        let fix = GpsFix {
+            t_valid_s: 1.0,
+            has_fix: true,
+            geo: Geodetic::from_deg(47.1234567, 8.7654321, 488.25),
+            vel_ned_mps: Vector3::new(0.0, 3.0, -0.5),
+            h_acc_m: 0.8,
+            v_acc_m: 1.2,
+            vel_acc_mps: 0.08,
+            satellites: 14,
+        };
+        let MavMessage::GPS_RAW_INT(g) = round_trip(&gps_raw_int(123_456, &fix)) else {
+            panic!()
+        };
+        assert_eq!(g.time_usec, 123_456);
+        assert_eq!(g.lat, 471_234_567);
+        assert_eq!(g.lon, 87_654_321);
+        assert_eq!(g.alt, 488_250);
+        assert_eq!(g.vel, 300);
+        assert_eq!(g.cog, 9000, "due east");
+        assert_eq!((g.h_acc, g.v_acc, g.vel_acc), (800, 1200, 80));
+        assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_3D_FIX);
+        let lost = GpsFix {
+            has_fix: false,
+            ..fix
+        };
+        let MavMessage::GPS_RAW_INT(g) = round_trip(&gps_raw_int(1, &lost)) else {
+            panic!()
+        };
+        assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_NO_FIX);
+        assert_eq!(g.lat, 0);
+    }
+
+    #[test]
+    fn pressure_and_time_units() {
+        let b = BaroReading {
+            pressure_pa: 95_461.5,
+            temperature_c: 21.37,
+        };
+        let MavMessage::SCALED_PRESSURE(p) = round_trip(&scaled_pressure(2_500_000, &b)) else {
+            panic!()
+        };
+        assert_eq!(p.time_boot_ms, 2500);
+        assert!((p.press_abs - 954.615).abs() < 1e-3, "hPa");
+        assert_eq!(p.temperature, 2137, "c°C");
+        let MavMessage::SYSTEM_TIME(t) =
+            round_trip(&system_time(1_780_315_200_000_000, 42_000_999))
+        else {
+            panic!()
+        };
+        assert_eq!(
+            (t.time_unix_usec, t.time_boot_ms),
+            (1_780_315_200_000_000, 42_000)
+        );
+    }
+}

@@ -53,3 +53,45 @@ pub fn highres_imu(
         id: 0,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::{FrameWriter, RxStats, parse_datagram};
+
+    #[test]
+    fn highres_imu_round_trips_in_si_and_flags_only_new_samples() {
+        let imu = ImuReading {
+            gyro_radps: Vector3::new(0.01, -0.02, 0.03),
+            accel_mps2: Vector3::new(0.1, 0.2, -9.81),
+            clipped: false,
+        };
+        let baro = BaroReading {
+            pressure_pa: 95_000.0,
+            temperature_c: 20.0,
+        };
+        let mag = Vector3::new(0.21, 0.01, 0.43);
+        for (nm, nb, want) in [
+            (false, false, 0x3F),
+            (true, false, 0x1FF),
+            (false, true, 0x1A3F),
+            (true, true, 0x1BFF),
+        ] {
+            let bytes = FrameWriter::default().encode(&highres_imu(7, &imu, &mag, &baro, nm, nb));
+            let mut out = vec![];
+            parse_datagram(&bytes, &mut RxStats::default(), &mut out);
+            let MavMessage::HIGHRES_IMU(h) = &out[0].msg else {
+                panic!()
+            };
+            assert_eq!(h.fields_updated.bits(), want);
+            assert_eq!(h.time_usec, 7);
+            assert!((h.zacc + 9.81).abs() < 1e-6 && (h.ygyro + 0.02).abs() < 1e-7);
+            assert!((h.abs_pressure - 950.0).abs() < 1e-4, "hPa");
+            assert!(
+                (h.pressure_alt - 540.0).abs() < 1.0,
+                "ISA altitude of 950 hPa ≈ 540 m"
+            );
+            assert!((h.xmag - 0.21).abs() < 1e-7, "gauss");
+        }
+    }
+}
