@@ -7,11 +7,13 @@
 //!   `estimator_type` GPS / GPS_INS refused; NAIVE accepted but its covariance
 //!   ignored; `quality` below `EKF2_EV_QMIN` (default 0, so −1 is refused);
 //!   non-finite fields refused; samples older than the previous one dropped;
-//!   fusion stops when samples are more than 200 ms apart.
+//!   fusion stops when samples are more than 200 ms apart; an unknown pose
+//!   covariance (NaN first element) makes it use EKF2_EVP_NOISE (a warning).
 //!   VISION_POSITION_ESTIMATE accepted; VISION_SPEED_ESTIMATE has no handler.
 //! - ArduPilot (AP_VisualOdom): ODOMETRY only with frame `LOCAL_FRD` and
 //!   child `BODY_FRD`; `quality` below `VISO_QUAL_MIN` (default 0) refused;
-//!   non-finite refused; the source is unhealthy after 300 ms without data.
+//!   non-finite refused; the source is unhealthy after 300 ms without data;
+//!   an unknown covariance makes it use VISO_POS_M_NSE (a warning).
 //!   VISION_POSITION_ESTIMATE and VISION_SPEED_ESTIMATE accepted.
 
 use std::collections::BTreeMap;
@@ -37,6 +39,8 @@ pub struct EstimateView {
     pub finite: bool,
     /// Quaternion norm (ODOMETRY only), 1 when absent.
     pub q_norm: f64,
+    /// Whether the pose covariance is given (first element not NaN).
+    pub pose_covariance_known: bool,
 }
 
 /// Incoming estimate message types.
@@ -136,6 +140,9 @@ pub fn check(rules: Rules, e: &EstimateView) -> Result<Option<&'static str>, &'s
             if e.estimator_type == Some(MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE) {
                 return Ok(Some("naive_estimator_covariance_ignored"));
             }
+            if !e.pose_covariance_known {
+                return Ok(Some("pose_covariance_unknown_ekf2_evp_noise_used"));
+            }
             Ok(None)
         }
         (Rules::ArduPilot, EstimateKind::Odometry) => {
@@ -149,6 +156,9 @@ pub fn check(rules: Rules, e: &EstimateView) -> Result<Option<&'static str>, &'s
             }
             if (e.q_norm - 1.0).abs() > 0.01 {
                 return Err("quaternion_not_unit");
+            }
+            if !e.pose_covariance_known {
+                return Ok(Some("pose_covariance_unknown_viso_noise_used"));
             }
             Ok(None)
         }
@@ -214,6 +224,7 @@ mod tests {
             quality: Some(80),
             finite: true,
             q_norm: 1.0,
+            pose_covariance_known: true,
         }
     }
 

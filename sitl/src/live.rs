@@ -359,7 +359,7 @@ mod tests {
         let deadline = Instant::now() + wall_limit;
         loop {
             let Ok(Ok((n, from))) = tokio::time::timeout_at(
-                deadline.min(Instant::now() + Duration::from_secs(2)),
+                deadline.min(Instant::now() + Duration::from_secs(1)),
                 sock.recv_from(&mut buf),
             )
             .await

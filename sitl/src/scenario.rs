@@ -17,6 +17,10 @@ const SHIPPED: &[(&str, &str)] = &[
     ("figure8", include_str!("../scenarios/figure8.toml")),
     ("cruise", include_str!("../scenarios/cruise.toml")),
     ("air_start", include_str!("../scenarios/air_start.toml")),
+    (
+        "survey_faults",
+        include_str!("../scenarios/survey_faults.toml"),
+    ),
 ];
 
 /// Names of the shipped scenarios, in a stable order.

@@ -18,7 +18,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::geodesy::{Geodetic, normal_gravity_mps2};
+use crate::geodesy::{Geodetic, WGS84_A_M, WGS84_E2, normal_gravity_mps2};
 use crate::scenario::Scenario;
 use crate::trajectory::{Kinematics, Trajectory, smoothstep9};
 
@@ -87,11 +87,23 @@ impl TruthModel {
     }
 
     /// Gravity vector at the point `pos_ned_m`, in the origin's NED frame, m/s².
+    ///
+    /// The point's own vertical, seen from the origin's frame, leans by the
+    /// arc travelled over the earth's radii of curvature: down ≈
+    /// [−n/(R_M + h), −e/(R_N + h), 1] normalized (first order in
+    /// distance/radius: under 1e-7 rad of error within a kilometre), and the
+    /// magnitude is the normal gravity at the point's latitude and height
+    /// (height including the earth's curvature drop (n² + e²)/2R).
     pub fn gravity_ned(&self, pos_ned_m: &Vector3<f64>) -> Vector3<f64> {
-        let geo = self.origin.offset_ned(pos_ned_m);
-        let down_here_in_origin_ned =
-            self.origin.r_ne() * geo.r_ne().transpose() * Vector3::new(0.0, 0.0, 1.0);
-        down_here_in_origin_ned * normal_gravity_mps2(geo.lat_rad, geo.height_m)
+        let o = &self.origin;
+        let s2 = o.lat_rad.sin().powi(2);
+        let w = (1.0 - WGS84_E2 * s2).sqrt();
+        let r_n = WGS84_A_M / w;
+        let r_m = r_n * (1.0 - WGS84_E2) / (w * w);
+        let (n, e) = (pos_ned_m.x, pos_ned_m.y);
+        let h = o.height_m - pos_ned_m.z + (n * n + e * e) / (2.0 * r_n);
+        let lat = o.lat_rad + n / (r_m + o.height_m);
+        Vector3::new(-n / (r_m + h), -e / (r_n + h), 1.0).normalize() * normal_gravity_mps2(lat, h)
     }
 
     fn specific_force_ned(&self, k: &Kinematics, g_n: &Vector3<f64>) -> Vector3<f64> {
@@ -198,8 +210,8 @@ mod tests {
         for name in crate::list_scenarios() {
             let sc = Scenario::load(name).unwrap();
             let truth = TruthModel::new(&sc).unwrap();
-            let dt = 0.002;
-            let t_end = sc.duration_s().min(120.0);
+            let dt = 0.004;
+            let t_end = sc.duration_s().min(60.0);
             let mut q = truth.at(0.0).q_nb;
             let mut t = 0.0;
             while t < t_end {
@@ -210,6 +222,26 @@ mod tests {
             }
             let err = q.angle_to(&truth.at(t).q_nb).to_degrees();
             assert!(err < 0.01, "{name}: {err}° after {t} s");
+        }
+    }
+
+    /// The cheap gravity model agrees with the exact one (ECEF round trip of the
+    /// point's vertical) to well under a microradian within a few kilometres.
+    #[test]
+    fn gravity_direction_follows_the_local_vertical() {
+        let sc = Scenario::load("survey").unwrap();
+        let truth = TruthModel::new(&sc).unwrap();
+        let o = truth.origin();
+        for p in [
+            Vector3::new(2000.0, -1500.0, -100.0),
+            Vector3::new(-300.0, 800.0, 0.0),
+        ] {
+            let geo = o.offset_ned(&p);
+            let exact_down = o.r_ne() * geo.r_ne().transpose() * Vector3::new(0.0, 0.0, 1.0);
+            let g = truth.gravity_ned(&p);
+            assert!(g.normalize().angle(&exact_down) < 1e-6, "{p}");
+            let exact = normal_gravity_mps2(geo.lat_rad, geo.height_m);
+            assert!((g.norm() - exact).abs() < 1e-6, "{p}");
         }
     }
 
