@@ -44,7 +44,7 @@ pub use autopilot::Autopilot;
 pub use live::{LinkEndpoint, LiveScore, RunOptions, run_on_endpoint, run_on_link};
 pub use record::{RecordSummary, record, record_to_writers};
 pub use scenario::{Scenario, list_scenarios};
-pub use score::{ScoreReport, score_csv};
+pub use score::{ScoreOptions, ScoreReport, score_csv, score_csv_with};
 
 use std::fmt;
 use std::str::FromStr;

@@ -48,6 +48,12 @@ pub struct ScoreReport {
     /// Fraction of rows with the error inside 2σ, per component:
     /// pos n/e/d, vel n/e/d, roll/pitch/yaw (NaN when the σ was never given).
     pub within_2sigma: [f64; 9],
+    /// Fraction inside 2σ over every component that had a σ (the 90–99 % target).
+    pub within_2sigma_all: f64,
+    /// Fraction of rows with both horizontal position errors inside 3σ.
+    pub within_3sigma_pos_h: f64,
+    /// Largest horizontal position error in units of its σ (max over n and e).
+    pub max_pos_h_sigmas: f64,
 }
 
 /// Names of the consistency components, in `within_2sigma` order.
@@ -221,8 +227,26 @@ impl Acc {
     }
 }
 
-/// Score `estimates_csv` against `truth_csv`.
+/// Which rows to score beyond the state filter.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ScoreOptions {
+    /// Only rows with `time_usec` ≥ this (first boot epoch only; e.g. a GPS outage window).
+    pub from_time_usec: Option<u64>,
+    /// Only rows with `time_usec` < this (first boot epoch only).
+    pub to_time_usec: Option<u64>,
+}
+
+/// Score `estimates_csv` against `truth_csv` (every navigating/dead_reckoning row).
 pub fn score_csv(estimates_csv: &Path, truth_csv: &Path) -> anyhow::Result<ScoreReport> {
+    score_csv_with(estimates_csv, truth_csv, &ScoreOptions::default())
+}
+
+/// Score with a time window (see [`ScoreOptions`]).
+pub fn score_csv_with(
+    estimates_csv: &Path,
+    truth_csv: &Path,
+    opts: &ScoreOptions,
+) -> anyhow::Result<ScoreReport> {
     let truth = read_truth(truth_csv)?;
     let origin = truth[0][0].geo;
     let t = Table::read(estimates_csv)?;
@@ -268,6 +292,7 @@ pub fn score_csv(estimates_csv: &Path, truth_csv: &Path) -> anyhow::Result<Score
         Acc::default(),
         Acc::default(),
     );
+    let (mut in3, mut n3, mut max_sig) = (0u64, 0u64, 0.0f64);
     let mut inside = [0u64; 9];
     let mut counted = [0u64; 9];
     let (mut scored, mut unmatched) = (0u64, 0u64);
@@ -276,6 +301,14 @@ pub fn score_csv(estimates_csv: &Path, truth_csv: &Path) -> anyhow::Result<Score
         for (time, r) in epoch {
             let state = r.get(c_state).map(String::as_str).unwrap_or("");
             if state != "navigating" && state != "dead_reckoning" {
+                continue;
+            }
+            let windowed = opts.from_time_usec.is_some() || opts.to_time_usec.is_some();
+            if windowed
+                && (ei > 0
+                    || opts.from_time_usec.is_some_and(|f| *time < f)
+                    || opts.to_time_usec.is_some_and(|t| *time >= t))
+            {
                 continue;
             }
             let Some(tr) = truth.get(ei).and_then(|e| interp(e, *time)) else {
@@ -327,6 +360,18 @@ pub fn score_csv(estimates_csv: &Path, truth_csv: &Path) -> anyhow::Result<Score
                 err[7] = wrap_deg(pi - tr.euler_deg.y);
                 err[8] = wrap_deg(ya - tr.euler_deg.z);
             }
+            if let (Some(sn), Some(se)) = (get(r, sig[0]), get(r, sig[1]))
+                && err[0].is_finite()
+                && sn > 0.0
+                && se > 0.0
+            {
+                let worst = (err[0].abs() / sn).max(err[1].abs() / se);
+                max_sig = max_sig.max(worst);
+                n3 += 1;
+                if worst <= 3.0 {
+                    in3 += 1;
+                }
+            }
             for k in 0..9 {
                 if let Some(s) = get(r, sig[k])
                     && err[k].is_finite()
@@ -359,6 +404,20 @@ pub fn score_csv(estimates_csv: &Path, truth_csv: &Path) -> anyhow::Result<Score
         pos_h_max_m: pos_h.max,
         pos_v_rms_m: pos_v.rms(),
         within_2sigma: within,
+        within_2sigma_all: {
+            let (i, c): (u64, u64) = (inside.iter().sum(), counted.iter().sum());
+            if c == 0 {
+                f64::NAN
+            } else {
+                i as f64 / c as f64
+            }
+        },
+        within_3sigma_pos_h: if n3 == 0 {
+            f64::NAN
+        } else {
+            in3 as f64 / n3 as f64
+        },
+        max_pos_h_sigmas: if n3 == 0 { f64::NAN } else { max_sig },
     })
 }
 
@@ -390,6 +449,23 @@ impl fmt::Display for ScoreReport {
             } else {
                 writeln!(f, "{n:<28} {:>9.1}%", v * 100.0)?;
             }
+        }
+        if !self.within_3sigma_pos_h.is_nan() {
+            writeln!(
+                f,
+                "{:<28} {:>9.1}% (worst {:.2}σ)",
+                "horizontal position in 3σ",
+                self.within_3sigma_pos_h * 100.0,
+                self.max_pos_h_sigmas
+            )?;
+        }
+        if !self.within_2sigma_all.is_nan() {
+            writeln!(
+                f,
+                "{:<28} {:>9.1}%",
+                "all components",
+                self.within_2sigma_all * 100.0
+            )?;
         }
         Ok(())
     }
@@ -434,6 +510,20 @@ mod tests {
         assert!((r.vel_rms_mps - 0.1).abs() < 1e-6, "{r}");
         assert_eq!(r.within_2sigma[3], 0.0);
         assert_eq!(r.within_2sigma[0], 1.0);
+        assert!((r.within_2sigma_all - 8.0 / 9.0).abs() < 1e-9);
+        assert_eq!(r.within_3sigma_pos_h, 1.0);
+        // A window: only rows from 20 s of boot time on.
+        let boot0 = (sc.location.boot_time_at_start_s * 1e6) as u64;
+        let w = score_csv_with(
+            &est_path,
+            &truth,
+            &ScoreOptions {
+                from_time_usec: Some(boot0 + 20_000_000),
+                to_time_usec: Some(boot0 + 30_000_000),
+            },
+        )
+        .unwrap();
+        assert_eq!(w.rows_scored, 10 * 200);
         assert!(r.to_string().contains("inside 2σ"));
         std::fs::remove_dir_all(&dir).ok();
     }
