@@ -349,11 +349,15 @@ mod tests {
     /// A minimal companion over real UDP: asks for HIGHRES_IMU at 100 Hz,
     /// answers TIMESYNC with the autopilot's own clock, and sends ODOMETRY
     /// built from the autopilot's ATTITUDE_QUATERNION / LOCAL_POSITION_NED.
-    async fn companion(sock: UdpSocket, wall_limit: Duration) -> (u64, u64, u64) {
+    async fn companion(
+        sock: UdpSocket,
+        wall_limit: Duration,
+        frame: MavFrame,
+    ) -> (u64, u64, u64, u64) {
         let mut w = FrameWriter::default();
         let mut buf = vec![0u8; 4096];
         let mut stats = RxStats::default();
-        let (mut acks, mut highres, mut odom_sent) = (0u64, 0u64, 0u64);
+        let (mut acks, mut highres, mut odom_sent, mut ts_answers) = (0u64, 0u64, 0u64, 0u64);
         let mut asked = false;
         let (mut q, mut last_imu_us) = (None, 0u64);
         let deadline = Instant::now() + wall_limit;
@@ -369,7 +373,22 @@ mod tests {
             let mut msgs = vec![];
             parse_datagram(&buf[..n], &mut stats, &mut msgs);
             for m in msgs {
+                if matches!(m.msg, MavMessage::HEARTBEAT(_)) {
+                    // Our own TIMESYNC request; the autopilot must answer it.
+                    let req = MavMessage::TIMESYNC(TIMESYNC_DATA {
+                        tc1: 0,
+                        ts1: 777,
+                        target_system: 1,
+                        target_component: 1,
+                    });
+                    let _ = sock.send_to(&w.encode(&req), from).await;
+                }
                 let reply = match m.msg {
+                    MavMessage::TIMESYNC(t) if t.tc1 != 0 => {
+                        assert_eq!(t.ts1, 777);
+                        ts_answers += 1;
+                        None
+                    }
                     MavMessage::HEARTBEAT(_) if !asked => {
                         asked = true;
                         Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
@@ -399,6 +418,14 @@ mod tests {
                             target_component: 1,
                         }))
                     }
+                    MavMessage::ATTITUDE(a) => {
+                        q = Some(UnitQuaternion::from_euler_angles(
+                            a.roll as f64,
+                            a.pitch as f64,
+                            a.yaw as f64,
+                        ));
+                        None
+                    }
                     MavMessage::ATTITUDE_QUATERNION(a) => {
                         q = Some(UnitQuaternion::from_quaternion(Quaternion::new(
                             a.q1 as f64,
@@ -422,7 +449,7 @@ mod tests {
                             vx: v_b.x as f32,
                             vy: v_b.y as f32,
                             vz: v_b.z as f32,
-                            frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+                            frame_id: frame,
                             child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
                             estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO,
                             quality: 80,
@@ -436,7 +463,7 @@ mod tests {
                 }
             }
         }
-        (acks, highres, odom_sent)
+        (acks, highres, odom_sent, ts_answers)
     }
 
     #[tokio::test(flavor = "current_thread")]
@@ -452,10 +479,11 @@ mod tests {
             status: Some(tx),
             ..RunOptions::default()
         };
-        let (score, (acks, highres, odom_sent)) = tokio::join!(
+        let (score, (acks, highres, odom_sent, ts_answers)) = tokio::join!(
             run_on_endpoint(&sc, Flavour::Px4, ep, opts),
-            companion(comp, Duration::from_secs(20))
+            companion(comp, Duration::from_secs(20), MavFrame::MAV_FRAME_LOCAL_NED)
         );
+        assert!(ts_answers >= 25, "{ts_answers}");
         let score = score.unwrap();
         assert!(rx.borrow().sim_time_s > 29.0);
         assert_eq!(acks, 1);
@@ -477,7 +505,7 @@ mod tests {
         // The companion echoes the onboard estimate: errors of its size.
         assert!(e.tilt_deg.rms() < 1.0 && e.yaw_deg.rms() < 4.0, "{e}");
         assert!(e.vel_mps.rms() < 0.3, "{e}");
-        assert!(score.autopilot.timesync_answered == 0);
+        assert!(score.autopilot.timesync_answered >= ts_answers);
         // Every TIMESYNC answer went through PX4's filter; at 20× speed many round
         // trips exceed 10 ms of simulated time, so convergence is not asserted here
         // (the filter itself is tested in `timesync`).
@@ -487,7 +515,8 @@ mod tests {
             .by_name
             .get("TIMESYNC")
             .copied()
-            .unwrap_or(0);
+            .unwrap_or(0)
+            - score.autopilot.timesync_answered;
         assert!(answers > 200, "{score}");
         assert_eq!(
             score.timesync_accepted as u64 + score.timesync_high_rtt,
@@ -498,6 +527,115 @@ mod tests {
             assert!(score.timesync_offset_us.abs() < 20_000, "{score}");
         }
         assert!(score.to_string().contains("PX4: accepted"));
+    }
+
+    /// ArduPilot flavour on `udpin` with port 0: the mock waits for the
+    /// companion, streams no HIGHRES_IMU until asked, answers TIMESYNC, and its
+    /// rules accept LOCAL_FRD odometry.
+    #[tokio::test(flavor = "current_thread")]
+    async fn ardupilot_mock_on_udpin_port_zero() {
+        let sc = Scenario::load("figure8").unwrap();
+        let ep = LinkEndpoint::open("udpin:127.0.0.1:0").await.unwrap();
+        let mock_addr = ep.local_addr().unwrap();
+        assert_ne!(mock_addr.port(), 0);
+        let comp = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        // The first datagram tells the mock where the companion is.
+        let hb = FrameWriter::default().encode(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        comp.send_to(&hb, mock_addr).await.unwrap();
+        let opts = RunOptions {
+            speed: 20.0,
+            duration_s: Some(15.0),
+            ..RunOptions::default()
+        };
+        let (score, (acks, highres, odom_sent, ts_answers)) = tokio::join!(
+            run_on_endpoint(&sc, Flavour::ArduPilot, ep, opts),
+            companion(comp, Duration::from_secs(20), MavFrame::MAV_FRAME_LOCAL_FRD)
+        );
+        let score = score.unwrap();
+        assert_eq!(acks, 1);
+        let sent = &score.autopilot.sent_by_name;
+        assert!(
+            sent["SCALED_IMU"] >= 700 && sent["RAW_IMU"] >= 700 && sent["SCALED_IMU2"] >= 700,
+            "{sent:?}"
+        );
+        // Requested at 100 Hz but the ArduPilot IMU stream is 50 Hz: capped.
+        assert!(highres > 600 && highres <= 751, "{highres}");
+        assert!(
+            !sent.contains_key("TIMESYNC") || score.autopilot.timesync_answered == sent["TIMESYNC"]
+        );
+        assert!(ts_answers >= 10);
+        let e = &score.estimates;
+        assert!(
+            odom_sent >= 120 && e.ardupilot.accepted + 5 >= odom_sent,
+            "{e}"
+        );
+        assert_eq!(e.ardupilot.rejected_total(), 0, "{e}");
+        assert_eq!(e.px4.rejected_total(), 0, "PX4 takes LOCAL_FRD too: {e}");
+    }
+
+    /// PX4's TIMESYNC converges on a companion whose clock runs 5 s ahead of
+    /// the autopilot's, once 500 exchanges with RTT < 10 ms are in; the
+    /// companion speeds the exchanges up with SET_MESSAGE_INTERVAL(TIMESYNC).
+    #[tokio::test(flavor = "current_thread")]
+    async fn px4_timesync_converges_on_the_companion_clock() {
+        let comp = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let addr = comp.local_addr().unwrap();
+        let sc = Scenario::load("survey").unwrap();
+        let ep = LinkEndpoint::open(&format!("udpout:{addr}")).await.unwrap();
+        let opts = RunOptions {
+            speed: 1.5,
+            duration_s: Some(3.5),
+            ..RunOptions::default()
+        };
+        let companion = async {
+            let mut w = FrameWriter::default();
+            let mut buf = vec![0u8; 4096];
+            let mut asked = false;
+            let ahead_ns: i64 = 5_000_000_000;
+            while let Ok(Ok((n, from))) =
+                tokio::time::timeout(Duration::from_millis(300), comp.recv_from(&mut buf)).await
+            {
+                let mut msgs = vec![];
+                parse_datagram(&buf[..n], &mut RxStats::default(), &mut msgs);
+                for m in msgs {
+                    let reply = match m.msg {
+                        MavMessage::HEARTBEAT(_) if !asked => {
+                            asked = true;
+                            Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                                param1: 111.0,
+                                param2: 5000.0,
+                                command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                                target_system: 1,
+                                target_component: 1,
+                                ..COMMAND_LONG_DATA::default()
+                            }))
+                        }
+                        // Our clock = autopilot clock + 5 s (we echo its stamp, shifted).
+                        MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
+                            Some(MavMessage::TIMESYNC(TIMESYNC_DATA {
+                                tc1: t.ts1 + ahead_ns,
+                                ts1: t.ts1,
+                                target_system: 1,
+                                target_component: 1,
+                            }))
+                        }
+                        _ => None,
+                    };
+                    if let Some(r) = reply {
+                        let _ = comp.send_to(&w.encode(&r), from).await;
+                    }
+                }
+            }
+        };
+        let (score, ()) = tokio::join!(run_on_endpoint(&sc, Flavour::Px4, ep, opts), companion);
+        let score = score.unwrap();
+        assert!(score.timesync_converged, "{score}");
+        assert!(score.timesync_accepted >= 500);
+        // local = remote + offset: offset ≈ −5 s.
+        assert!(
+            (score.timesync_offset_us + 5_000_000).abs() < 2_000,
+            "{score}"
+        );
     }
 
     #[tokio::test(flavor = "current_thread")]
