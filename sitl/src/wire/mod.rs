@@ -143,6 +143,31 @@ mod tests {
     use super::*;
     use mavlink::dialects::common::{HEARTBEAT_DATA, TIMESYNC_DATA};
 
+    /// Our frames read back with the mavlink crate's own reader (its framing
+    /// and CRC check, not ours): header ids, sequence, and the message.
+    #[test]
+    fn mavlink_crate_reader_accepts_our_frames() {
+        let mut w = FrameWriter::default();
+        let mut stream = vec![];
+        for i in 0..3 {
+            w.encode_into(
+                &MavMessage::TIMESYNC(TIMESYNC_DATA {
+                    tc1: i,
+                    ts1: 10 + i,
+                    target_system: 0,
+                    target_component: 0,
+                }),
+                &mut stream,
+            );
+        }
+        let mut r = mavlink::MavlinkReader::new(std::io::Cursor::new(stream));
+        for i in 0..3 {
+            let (h, m): (MavHeader, MavMessage) = r.read_message(MavlinkVersion::V2).unwrap();
+            assert_eq!((h.system_id, h.component_id, h.sequence), (1, 1, i as u8));
+            assert!(matches!(m, MavMessage::TIMESYNC(t) if t.tc1 == i && t.ts1 == 10 + i));
+        }
+    }
+
     #[test]
     fn frames_round_trip_and_corruption_is_counted() {
         let mut w = FrameWriter::default();
