@@ -10,7 +10,7 @@
 //!   from any directory, or a TOML file path. [`Scenario::from_toml_str`] for
 //!   text; fields are public (tests may edit `faults`, `duration_s`, …).
 //! - [`Flavour`] (`px4` | `ardupilot`, `FromStr` + `Display`).
-//! - [`record`]`(&sc, flavour, tlog_path, truth_csv_path) -> anyhow::Result<RecordSummary>`:
+//! - [`record()`]`(&sc, flavour, tlog_path, truth_csv_path) -> anyhow::Result<RecordSummary>`:
 //!   as fast as possible, no network. The tlog is `[u64 BE UNIX µs][MAVLink 2
 //!   frame]` per frame, stamped at arrival (after scripted link faults). The
 //!   truth CSV has exactly the columns of [`record::TRUTH_HEADER`], one row per

@@ -245,6 +245,49 @@ mod tests {
         }
     }
 
+    /// What an ideal strapdown system does with the ideal sensor outputs —
+    /// remove the earth rate from the gyro, rotate the specific force into NED,
+    /// add gravity and remove Coriolis — reproduces the truth's velocity and
+    /// position: the inertial truth is self-consistent (signs included).
+    #[test]
+    fn ideal_strapdown_reproduces_the_motion() {
+        for name in ["figure8", "cruise"] {
+            let sc = Scenario::load(name).unwrap();
+            let truth = TruthModel::new(&sc).unwrap();
+            let w_ie = truth.origin().earth_rate_ned();
+            let dt = 0.005;
+            let s0 = truth.at(0.0);
+            let (mut q, mut v, mut p) = (s0.q_nb, s0.vel_ned_mps, s0.pos_ned_m);
+            let t_end = 90.0;
+            let mut t = 0.0;
+            while t < t_end - 1e-9 {
+                let m = truth.at(t + dt / 2.0);
+                let w_nb = m.omega_ib_b_radps - m.q_nb.inverse() * w_ie;
+                let q_mid = q * UnitQuaternion::from_scaled_axis(w_nb * dt / 2.0);
+                let v_mid = v; // Coriolis is tiny: first order in it is plenty.
+                let a = q_mid * m.specific_force_b_mps2 + truth.gravity_ned(&m.pos_ned_m)
+                    - 2.0 * w_ie.cross(&v_mid);
+                q *= UnitQuaternion::from_scaled_axis(w_nb * dt);
+                let v_new = v + a * dt;
+                p += (v + v_new) * (dt / 2.0);
+                v = v_new;
+                t += dt;
+            }
+            let e = truth.at(t);
+            // A wrong Coriolis sign alone would leave ~0.2 m/s, a missing earth rate metres/s.
+            assert!(
+                (v - e.vel_ned_mps).norm() < 1e-3,
+                "{name}: velocity off by {}",
+                (v - e.vel_ned_mps).norm()
+            );
+            assert!(
+                (p - e.pos_ned_m).norm() < 0.02,
+                "{name}: position off by {}",
+                (p - e.pos_ned_m).norm()
+            );
+        }
+    }
+
     #[test]
     fn hover_and_turns_bank_the_right_way() {
         let sc = Scenario::load("cruise").unwrap();
