@@ -282,14 +282,16 @@ impl Autopilot {
         }
         let mut new_baro = false;
         if t + EPS >= self.next_mag_t {
-            self.next_mag_t += 1.0 / self.sc.mag.rate_hz;
+            // Keep the sensor's own cadence; a sensor faster than the IMU runs once per step.
+            self.next_mag_t = (self.next_mag_t + 1.0 / self.sc.mag.rate_hz).max(t + EPS);
             self.last_mag = self
                 .mag
                 .sample(&truth.q_nb, &Vector3::from(faults.mag_disturbance_gauss));
             self.mag_new = true;
         }
         if t + EPS >= self.next_baro_t {
-            self.next_baro_t += 1.0 / self.sc.baro.rate_hz;
+            // Keep the sensor's own cadence; a sensor faster than the IMU runs once per step.
+            self.next_baro_t = (self.next_baro_t + 1.0 / self.sc.baro.rate_hz).max(t + EPS);
             self.last_baro = self.baro.sample(
                 truth.geo.height_m,
                 1.0 / self.sc.baro.rate_hz,
@@ -299,7 +301,8 @@ impl Autopilot {
             new_baro = true;
         }
         if t + EPS >= self.next_gps_t {
-            self.next_gps_t += 1.0 / self.sc.gps.rate_hz;
+            // Keep the sensor's own cadence; a sensor faster than the IMU runs once per step.
+            self.next_gps_t = (self.next_gps_t + 1.0 / self.sc.gps.rate_hz).max(t + EPS);
             let fix = self.gps.fix(
                 &truth,
                 &self.origin,
