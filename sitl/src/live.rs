@@ -264,7 +264,9 @@ pub async fn run_on_endpoint(
         .min(sc.duration_s());
     let mut buf = vec![0u8; 65_536];
     let mut first: Option<Vec<u8>> = None;
-    if ep.peer.is_none() {
+    // udpin learns (and follows) its peer; udpout keeps sending to its target.
+    let learn_peer = ep.peer.is_none();
+    if learn_peer {
         let wait = Duration::from_secs_f64(opts.wait_for_peer_s.max(0.0));
         let (n, from) = tokio::time::timeout(wait, ep.socket.recv_from(&mut buf))
             .await
@@ -322,7 +324,7 @@ pub async fn run_on_endpoint(
             r = ep.socket.recv_from(&mut buf) => {
                 if let Ok((n, from)) = r {
                     // A udpin peer may move (new companion process): follow it.
-                    if from != peer && ep.peer.is_some() && n > 0 {
+                    if learn_peer && from != peer && n > 0 {
                         peer = from;
                     }
                     let t = sim_now(start).min(end_s);
