@@ -307,8 +307,10 @@ impl Default for GpsConfig {
     fn default() -> Self {
         Self {
             rate_hz: 5.0,
-            pos_sigma_h_m: 0.8,
-            pos_sigma_v_m: 1.2,
+            // ≈ 0.85 m horizontal RMS: "~1 m correlated error", yet beatable
+            // by the 1 m horizontal target only with the estimator's own help.
+            pos_sigma_h_m: 0.6,
+            pos_sigma_v_m: 1.0,
             correlation_s: 60.0,
             vel_noise_mps: 0.08,
             latency_ms: 60.0,
