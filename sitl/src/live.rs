@@ -179,8 +179,11 @@ impl fmt::Display for LiveScore {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "mock autopilot {:?}, scenario `{}`, {:.1} s simulated",
-            self.flavour, self.scenario, self.sim_time_s
+            "mock autopilot {}, scenario `{}`, {:.1} s simulated",
+            self.flavour
+                .map_or_else(|| "?".to_string(), |f| f.to_string()),
+            self.scenario,
+            self.sim_time_s
         )?;
         let a = &self.autopilot;
         writeln!(
