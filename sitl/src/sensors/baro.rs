@@ -89,6 +89,43 @@ mod tests {
         assert!((isa_altitude_m(isa_pressure_pa(488.0)) - 488.0).abs() < 1e-6);
     }
 
+    /// White pressure noise has the configured σ; the bias walks as √t.
+    #[test]
+    fn noise_and_drift_match_the_configuration() {
+        let cfg = BaroConfig {
+            bias_rw_m_rts: 0.0,
+            initial_bias_m: 0.0,
+            ..BaroConfig::default()
+        };
+        let mut b = BaroModel::new(&cfg, crate::sensors::rng(5, crate::sensors::Stream::Baro));
+        let p0 = isa_pressure_pa(300.0);
+        let n = 20_000;
+        let var: f64 = (0..n)
+            .map(|_| (b.sample(300.0, 0.02, None).pressure_pa - p0).powi(2))
+            .sum::<f64>()
+            / n as f64;
+        assert!(
+            (var.sqrt() / cfg.noise_pa - 1.0).abs() < 0.03,
+            "{}",
+            var.sqrt()
+        );
+        let cfg = BaroConfig::default();
+        let mut spread = 0.0;
+        for seed in 0..100 {
+            let mut b = BaroModel::new(
+                &cfg,
+                crate::sensors::rng(seed, crate::sensors::Stream::Baro),
+            );
+            for _ in 0..5000 {
+                b.sample(0.0, 0.02, None);
+            }
+            spread += (b.bias_m - cfg.initial_bias_m).powi(2);
+        }
+        let sigma = (spread / 100.0).sqrt();
+        let want = cfg.bias_rw_m_rts * 100f64.sqrt();
+        assert!((sigma / want - 1.0).abs() < 0.2, "{sigma} vs {want}");
+    }
+
     #[test]
     fn spikes_appear_only_when_asked() {
         let cfg = BaroConfig {

@@ -90,6 +90,28 @@ mod tests {
     use super::*;
     use crate::sensors::{Stream, rng};
 
+    /// Velocity noise is white with the configured σ, and the reported
+    /// accuracies are those σ (mm-level honest); an outage reports no fix.
+    #[test]
+    fn velocity_noise_and_reported_accuracy() {
+        let sc = crate::Scenario::load("survey").unwrap();
+        let truth = crate::truth::TruthModel::new(&sc).unwrap();
+        let origin = truth.origin();
+        let state = truth.at(1.0);
+        let mut g = GpsModel::new(&sc.gps, rng(12, Stream::Gps));
+        let n = 20_000;
+        let mut s2 = 0.0;
+        for _ in 0..n {
+            let f = g.fix(&state, &origin, false, &Vector3::zeros());
+            s2 += (f.vel_ned_mps - state.vel_ned_mps).norm_squared() / 3.0;
+            assert_eq!(f.h_acc_m, sc.gps.pos_sigma_h_m);
+        }
+        let sigma = (s2 / n as f64).sqrt();
+        assert!((sigma / sc.gps.vel_noise_mps - 1.0).abs() < 0.03, "{sigma}");
+        let f = g.fix(&state, &origin, true, &Vector3::zeros());
+        assert!(!f.has_fix && f.satellites == 0);
+    }
+
     /// The position error is time-correlated with the configured σ and τ:
     /// lag-1 autocorrelation at the fix period is e^{−Δt/τ}.
     #[test]

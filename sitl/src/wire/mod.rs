@@ -99,8 +99,11 @@ pub fn parse_datagram(buf: &[u8], stats: &mut RxStats, out: &mut Vec<Received>) 
         };
         let total = hdr + len as usize + 2 + sig_len;
         if i + total > buf.len() {
-            stats.skipped_bytes += (buf.len() - i) as u64;
-            break;
+            // Either a truncated frame or a stray start byte: skip the byte and
+            // keep scanning, so a good frame behind a stray 0xFD is not lost.
+            stats.skipped_bytes += 1;
+            i += 1;
+            continue;
         }
         let f = &buf[i..i + total];
         let (version, sys, comp, id) = if hdr == 10 {
@@ -142,6 +145,49 @@ pub fn parse_datagram(buf: &[u8], stats: &mut RxStats, out: &mut Vec<Received>) 
 mod tests {
     use super::*;
     use mavlink::dialects::common::{HEARTBEAT_DATA, TIMESYNC_DATA};
+
+    /// Garbage, every truncation of a valid stream, and random corruption are
+    /// counted and skipped, never a panic; intact frames after them still parse.
+    #[test]
+    fn bad_input_never_panics() {
+        use rand::{Rng, SeedableRng};
+        let mut w = FrameWriter::default();
+        let mut good = vec![];
+        for i in 0..4 {
+            w.encode_into(
+                &MavMessage::TIMESYNC(TIMESYNC_DATA {
+                    tc1: i,
+                    ts1: i,
+                    target_system: 0,
+                    target_component: 0,
+                }),
+                &mut good,
+            );
+        }
+        for cut in 0..good.len() {
+            let mut st = RxStats::default();
+            let mut out = vec![];
+            parse_datagram(&good[..cut], &mut st, &mut out);
+            assert!(out.len() <= 4);
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for _ in 0..2000 {
+            let mut buf = good.clone();
+            for _ in 0..rng.random_range(1..6) {
+                let i = rng.random_range(0..buf.len());
+                buf[i] = rng.random();
+            }
+            let junk: Vec<u8> = (0..rng.random_range(0..300))
+                .map(|_| rng.random())
+                .collect();
+            buf.extend_from_slice(&junk);
+            buf.extend_from_slice(&good);
+            let mut st = RxStats::default();
+            let mut out = vec![];
+            parse_datagram(&buf, &mut st, &mut out);
+            assert!(out.len() >= 4, "the intact copy at the end parses");
+        }
+    }
 
     /// Our frames read back with the mavlink crate's own reader (its framing
     /// and CRC check, not ours): header ids, sequence, and the message.
