@@ -127,6 +127,10 @@ pub struct Start {
     pub liftoff_s: f64,
 }
 
+fn default_ramp() -> f64 {
+    0.2
+}
+
 fn default_liftoff() -> f64 {
     2.0
 }
@@ -166,13 +170,18 @@ pub enum Segment {
         yaw_deg: Option<f64>,
     },
     /// Turn the horizontal velocity by `turn_deg` at constant speed (positive =
-    /// right/clockwise seen from above); the nose turns with it. The bank
-    /// angle follows from the centripetal acceleration.
+    /// right/clockwise seen from above); the nose turns with it. The turn rate
+    /// ramps up smoothly over the first `ramp_fraction` of the segment, holds,
+    /// and ramps down over the last; the bank angle follows from the
+    /// centripetal acceleration.
     Turn {
         /// Duration, s.
         duration_s: f64,
         /// Heading change, degrees.
         turn_deg: f64,
+        /// Fraction of the duration spent ramping the rate in (and again out), 0 < r ≤ ½.
+        #[serde(default = "default_ramp")]
+        ramp_fraction: f64,
     },
 }
 
@@ -436,6 +445,14 @@ impl Scenario {
         }
         for (i, s) in self.segments.iter().enumerate() {
             pos(s.duration_s(), &format!("segment {} duration_s", i + 1))?;
+            if let Segment::Turn { ramp_fraction, .. } = s
+                && !(*ramp_fraction > 0.0 && *ramp_fraction <= 0.5)
+            {
+                bail!(
+                    "segment {} (turn): ramp_fraction must be within (0, 0.5]",
+                    i + 1
+                );
+            }
         }
         if self.duration_s().is_nan() || self.duration_s() <= 0.0 {
             bail!("the scenario has no segments and no duration_s");

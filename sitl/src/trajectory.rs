@@ -5,8 +5,9 @@
 //! s(u) = u⁵(126 − 420u + 540u² − 315u³ + 70u⁴), whose derivatives 1–4 vanish
 //! at u = 0 and 1, so velocity is C⁴ and position C⁵ across segment joints.
 //! `accel` segments integrate in closed form; `turn` segments (constant
-//! horizontal speed, heading blended by s) integrate position with a
-//! precomputed 8-point Gauss–Legendre quadrature per panel.
+//! horizontal speed, constant turn rate between smooth ramps, see
+//! [`turn_profile`]) integrate position with a precomputed 8-point
+//! Gauss–Legendre quadrature per panel.
 
 use anyhow::bail;
 use nalgebra::Vector3;
@@ -38,6 +39,29 @@ pub fn smoothstep9_integral(u: f64) -> f64 {
     u.powi(6) * (21.0 + u * (-60.0 + u * (67.5 + u * (-35.0 + u * 7.0))))
 }
 
+/// Heading profile of a turn: a constant turn rate with smooth ramps over
+/// the first and last `r` of the segment (r ≤ ½). The rate is
+/// ρ(u) = s(u/r) on the ramp-in, 1 on the plateau, s((1 − u)/r) on the
+/// ramp-out, normalised so the profile goes from 0 to 1; derivatives 1–4 of ρ
+/// vanish at every joint, so the heading is C⁵.
+/// Returns (profile, d profile / du).
+pub fn turn_profile(u: f64, r: f64) -> (f64, f64) {
+    let u = u.clamp(0.0, 1.0);
+    let total = 1.0 - r;
+    let (g, rho) = if u < r {
+        (r * smoothstep9_integral(u / r), smoothstep9(u / r))
+    } else if u <= 1.0 - r {
+        (0.5 * r + (u - r), 1.0)
+    } else {
+        let w = (1.0 - u) / r;
+        (
+            0.5 * r + (1.0 - 2.0 * r) + r * (0.5 - smoothstep9_integral(w)),
+            smoothstep9(w),
+        )
+    };
+    (g / total, rho / total)
+}
+
 /// Kinematics at one instant, origin NED frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Kinematics {
@@ -60,6 +84,7 @@ enum Piece {
         speed_h: f64,
         course0: f64,
         dcourse: f64,
+        ramp: f64,
         vd: f64,
         /// Horizontal position at each panel boundary, relative to the piece start.
         cum: Vec<[f64; 2]>,
@@ -101,17 +126,17 @@ const GL_W: [f64; 8] = [
 ];
 
 impl Span {
-    fn turn_dir(course0: f64, dcourse: f64, u: f64) -> [f64; 2] {
-        let c = course0 + dcourse * smoothstep9(u);
+    fn turn_dir(course0: f64, dcourse: f64, ramp: f64, u: f64) -> [f64; 2] {
+        let c = course0 + dcourse * turn_profile(u, ramp).0;
         [c.cos(), c.sin()]
     }
 
     /// ∫ of the unit course direction over u ∈ [a, b], times the duration.
-    fn turn_quad(course0: f64, dcourse: f64, dur: f64, a: f64, b: f64) -> [f64; 2] {
+    fn turn_quad(course0: f64, dcourse: f64, ramp: f64, dur: f64, a: f64, b: f64) -> [f64; 2] {
         let (m, h) = ((a + b) / 2.0, (b - a) / 2.0);
         let mut acc = [0.0; 2];
         for (x, w) in GL_X.iter().zip(GL_W.iter()) {
-            let d = Self::turn_dir(course0, dcourse, m + h * x);
+            let d = Self::turn_dir(course0, dcourse, ramp, m + h * x);
             acc[0] += w * d[0];
             acc[1] += w * d[1];
         }
@@ -121,7 +146,10 @@ impl Span {
     fn eval(&self, t: f64) -> Kinematics {
         let tau = t - self.t0;
         let u = (tau / self.dur).clamp(0.0, 1.0);
-        let yaw = self.yaw0 + self.dyaw * smoothstep9(u);
+        let yaw = match &self.piece {
+            Piece::Turn { ramp, .. } => self.yaw0 + self.dyaw * turn_profile(u, *ramp).0,
+            Piece::Linear { .. } => self.yaw0 + self.dyaw * smoothstep9(u),
+        };
         match &self.piece {
             Piece::Linear { dv } => {
                 let after = (tau - self.dur).max(0.0);
@@ -138,14 +166,16 @@ impl Span {
                 speed_h,
                 course0,
                 dcourse,
+                ramp,
                 vd,
                 cum,
             } => {
                 let k = ((u * PANELS as f64).floor() as usize).min(PANELS - 1);
                 let ua = k as f64 / PANELS as f64;
-                let part = Self::turn_quad(*course0, *dcourse, self.dur, ua, u);
-                let c = course0 + dcourse * smoothstep9(u);
-                let cdot = dcourse * smoothstep9_d1(u) / self.dur;
+                let part = Self::turn_quad(*course0, *dcourse, *ramp, self.dur, ua, u);
+                let (g, dg) = turn_profile(u, *ramp);
+                let c = course0 + dcourse * g;
+                let cdot = dcourse * dg / self.dur;
                 let (s, co) = c.sin_cos();
                 Kinematics {
                     pos_ned_m: self.p0
@@ -201,7 +231,12 @@ impl Trajectory {
                     },
                     yaw_deg.map_or(0.0, |y| shortest(yaw, y.to_radians())),
                 ),
-                Segment::Turn { turn_deg, .. } => {
+                Segment::Turn {
+                    turn_deg,
+                    ramp_fraction,
+                    ..
+                } => {
+                    let ramp = *ramp_fraction;
                     let speed_h = v.xy().norm();
                     if speed_h < 1.0 {
                         bail!(
@@ -218,6 +253,7 @@ impl Trajectory {
                         let q = Span::turn_quad(
                             course0,
                             dcourse,
+                            ramp,
                             dur,
                             k as f64 / PANELS as f64,
                             (k + 1) as f64 / PANELS as f64,
@@ -230,6 +266,7 @@ impl Trajectory {
                             speed_h,
                             course0,
                             dcourse,
+                            ramp,
                             vd: v.z,
                             cum,
                         },
@@ -308,6 +345,22 @@ fn shortest(from: f64, to: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn turn_profile_is_a_smooth_plateau() {
+        for r in [0.1, 0.2, 0.5] {
+            assert_eq!(turn_profile(0.0, r).0, 0.0);
+            assert!((turn_profile(1.0, r).0 - 1.0).abs() < 1e-12);
+            assert!(turn_profile(0.0, r).1.abs() < 1e-12 && turn_profile(1.0, r).1.abs() < 1e-12);
+            let h = 1e-6;
+            for &u in &[0.05, r, 0.3, 0.5, 1.0 - r, 0.93] {
+                let d = (turn_profile(u + h, r).0 - turn_profile(u - h, r).0) / (2.0 * h);
+                assert!((d - turn_profile(u, r).1).abs() < 1e-5, "r={r} u={u}");
+            }
+        }
+        // Constant rate on the plateau.
+        assert_eq!(turn_profile(0.4, 0.2).1, turn_profile(0.6, 0.2).1);
+    }
 
     #[test]
     fn smoothstep_has_flat_ends_and_integrates() {
