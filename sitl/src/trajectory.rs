@@ -423,6 +423,13 @@ mod tests {
                 end.pos_ned_m.z
             );
             assert!(end.vel_ned_mps.norm() < 1e-9, "{name}");
+            if name == "survey" {
+                assert!(
+                    end.pos_ned_m.xy().norm() < 0.01,
+                    "survey lands at home: {}",
+                    end.pos_ned_m
+                );
+            }
             let lowest = (0..(sc.duration_s() * 10.0) as usize)
                 .map(|k| tr.eval(k as f64 / 10.0).pos_ned_m.z)
                 .fold(f64::MIN, f64::max);
