@@ -430,6 +430,50 @@ mod tests {
         assert_eq!(s.score().ardupilot.accepted, 3);
     }
 
+    /// reset_counter changes are counted; after a reboot the old boot clock
+    /// matches no truth (unmatched), and NaN estimates are refused by both rule sets.
+    #[test]
+    fn resets_reboots_and_nan_are_accounted() {
+        let mut s = EstimateScorer::new(10.0, 100.0);
+        let q = UnitQuaternion::identity();
+        for k in 0..100u64 {
+            s.push_truth(TruthPoint {
+                boot_us: 5_000_000 + k * 10_000,
+                pos_ned_m: Vector3::zeros(),
+                vel_ned_mps: Vector3::zeros(),
+                q_nb: q,
+            });
+        }
+        let mut m = odom(5_100_000, q, Vector3::zeros(), Vector3::zeros());
+        s.on_message(&m, 5_120_000);
+        if let MavMessage::ODOMETRY(o) = &mut m {
+            o.time_usec = 5_200_000;
+            o.reset_counter = 1;
+        }
+        s.on_message(&m, 5_220_000);
+        assert_eq!(s.score().reset_counter_changes, 1);
+        if let MavMessage::ODOMETRY(o) = &mut m {
+            o.time_usec = 5_300_000;
+            o.vx = f32::NAN;
+        }
+        s.on_message(&m, 5_320_000);
+        assert_eq!(s.score().px4.rejected.get("not_finite"), Some(&1));
+        assert_eq!(s.score().ardupilot.rejected.get("not_finite"), Some(&1));
+        s.reboot();
+        s.push_truth(TruthPoint {
+            boot_us: 2_000_000,
+            pos_ned_m: Vector3::zeros(),
+            vel_ned_mps: Vector3::zeros(),
+            q_nb: q,
+        });
+        let before = s.score().unmatched;
+        s.on_message(
+            &odom(5_400_000, q, Vector3::zeros(), Vector3::zeros()),
+            2_000_000,
+        );
+        assert_eq!(s.score().unmatched, before + 1);
+    }
+
     #[test]
     fn attitude_errors_separate_tilt_and_yaw() {
         let t = UnitQuaternion::from_euler_angles(0.1, -0.05, 3.1);
