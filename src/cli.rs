@@ -62,6 +62,60 @@ pub enum Command {
         #[arg(long)]
         compare: bool,
     },
+    /// The main job: the mock autopilot and mavnav on UDP loopback, a live
+    /// status line, and a score table against the simulator's truth.
+    Demo {
+        /// Scenario name (see `mavnav sitl --list`) or a scenario TOML file.
+        #[arg(long, default_value = "survey")]
+        scenario: String,
+        /// px4 or ardupilot.
+        #[arg(long, default_value = "px4")]
+        flavour: String,
+        /// Simulated seconds to run (default: the whole scenario).
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+        /// Simulated seconds per wall-clock second.
+        #[arg(long, default_value_t = 5.0)]
+        speed: f64,
+    },
+    /// The mock autopilot: on a link, or recorded to a tlog with its truth.
+    Sitl {
+        /// Scenario name or file.
+        #[arg(long, default_value = "survey")]
+        scenario: String,
+        /// px4 or ardupilot.
+        #[arg(long, default_value = "px4")]
+        flavour: String,
+        /// Link (udpin:HOST:PORT or udpout:HOST:PORT) when running live.
+        #[arg(long, default_value = "udpout:127.0.0.1:14540")]
+        connect: String,
+        /// Simulated seconds per wall-clock second (live).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Simulated seconds to run.
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+        /// Write the flight as a tlog (as fast as possible, no network) …
+        #[arg(long, value_name = "TLOG", requires = "truth")]
+        record: Option<PathBuf>,
+        /// … and its truth as CSV.
+        #[arg(long, value_name = "CSV")]
+        truth: Option<PathBuf>,
+        /// List the shipped scenarios.
+        #[arg(long)]
+        list: bool,
+    },
+    /// Compare an estimates CSV with a truth CSV: accuracy and consistency.
+    Score {
+        estimates: PathBuf,
+        truth: PathBuf,
+        /// Score only from this boot time, s …
+        #[arg(long, value_name = "S")]
+        from: Option<f64>,
+        /// … to this boot time, s.
+        #[arg(long, value_name = "S")]
+        to: Option<f64>,
+    },
     /// Print the observability analysis of the configured filter (at rest and in motion).
     Check,
     /// Run live against an autopilot.
@@ -72,6 +126,9 @@ pub enum Command {
         /// Autopilot system id (overrides decode.sysid; default: auto-detect).
         #[arg(long)]
         sysid: Option<u8>,
+        /// Stop after this many seconds (default: run until interrupted).
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
     },
 }
 

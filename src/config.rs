@@ -113,6 +113,9 @@ pub struct DecodeConfig {
     pub reorder_window_ms: u32,
     /// A backwards jump of boot time larger than this, ms, is an autopilot reboot.
     pub reboot_jump_ms: u32,
+    /// GPS fixes up to this far behind the released samples, ms, are passed
+    /// on (the estimator fuses them at their time of validity) instead of dropped.
+    pub gps_late_ms: u32,
 }
 
 impl Config {
@@ -214,6 +217,7 @@ impl Config {
             0,
             2000,
         )?;
+        v.int("decode.gps_late_ms", d.gps_late_ms as i64, 0, 2000)?;
         v.int(
             "decode.reboot_jump_ms",
             d.reboot_jump_ms as i64,

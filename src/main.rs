@@ -37,6 +37,78 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::Demo {
+            scenario,
+            flavour,
+            duration,
+            speed,
+        } => {
+            let sc = mavnav_sitl::Scenario::load(scenario)?;
+            let fl: mavnav_sitl::Flavour = flavour.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let rt = tokio::runtime::Runtime::new()?;
+            eprintln!(
+                "demo: mock {fl} autopilot, scenario {} ({:.0} s at {speed}× real time), mavnav on UDP loopback",
+                sc.name,
+                duration.unwrap_or(sc.duration_s())
+            );
+            let r = rt.block_on(mavnav::demo::run_demo(&cfg, &sc, fl, *speed, *duration, true))?;
+            println!("{}", r.score);
+            print!("{}", r.report);
+            Ok(())
+        }
+        Command::Sitl {
+            scenario,
+            flavour,
+            connect,
+            speed,
+            duration,
+            record,
+            truth,
+            list,
+        } => {
+            if *list {
+                for n in mavnav_sitl::list_scenarios() {
+                    let sc = mavnav_sitl::Scenario::load(n)?;
+                    println!("{n:<14} {:>6.0} s  {}", sc.duration_s(), sc.description);
+                }
+                return Ok(());
+            }
+            let mut sc = mavnav_sitl::Scenario::load(scenario)?;
+            if let Some(d) = duration {
+                sc.duration_s = Some(*d);
+            }
+            let fl: mavnav_sitl::Flavour = flavour.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+            if let (Some(tlog), Some(truth)) = (record, truth) {
+                let s = mavnav_sitl::record(&sc, fl, tlog, truth)?;
+                println!(
+                    "{}: {:.1} s, {} frames → {}, {} truth rows → {}",
+                    sc.name,
+                    s.duration_s,
+                    s.frames,
+                    tlog.display(),
+                    s.truth_rows,
+                    truth.display()
+                );
+                return Ok(());
+            }
+            let rt = tokio::runtime::Runtime::new()?;
+            let score = rt.block_on(mavnav_sitl::run_on_link(&sc, fl, connect, *speed, *duration))?;
+            println!("{score}");
+            Ok(())
+        }
+        Command::Score {
+            estimates,
+            truth,
+            from,
+            to,
+        } => {
+            let opts = mavnav_sitl::ScoreOptions {
+                from_time_usec: from.map(|s| (s * 1e6) as u64),
+                to_time_usec: to.map(|s| (s * 1e6) as u64),
+            };
+            print!("{}", mavnav_sitl::score_csv_with(estimates, truth, &opts)?);
+            Ok(())
+        }
         Command::Check => {
             let o = cfg.estimator_options();
             println!("observability of the linearized error model with the configured sensors");
@@ -44,7 +116,28 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             print!("{}", analyze_configured(&o, Condition::InMotion));
             Ok(())
         }
-        Command::Run { .. } => anyhow::bail!("`run` is not wired yet"),
+        Command::Run {
+            connect,
+            sysid,
+            duration,
+        } => {
+            let mut cfg = cfg.clone();
+            if let Some(id) = sysid {
+                cfg.decode.sysid = *id;
+            }
+            let rt = tokio::runtime::Runtime::new()?;
+            let report = rt.block_on(mavnav::live::run_live(
+                &cfg,
+                connect,
+                mavnav::live::RunLimits {
+                    duration: duration.map(std::time::Duration::from_secs_f64),
+                    status_to_stderr: true,
+                    ..Default::default()
+                },
+            ))?;
+            print!("{report}");
+            Ok(())
+        }
         _ => Ok(()),
     }
 }

@@ -77,7 +77,7 @@ impl Pipeline {
         let d = &cfg.decode;
         Pipeline {
             decoder: Decoder::new(d),
-            timeline: Timeline::new(d.reorder_window_ms, d.reboot_jump_ms),
+            timeline: Timeline::with_gps_lateness(d.reorder_window_ms, d.reboot_jump_ms, d.gps_late_ms),
             spans: [SensorSpan::default(); 4],
             autopilot_estimates: 0,
         }
@@ -372,9 +372,10 @@ impl fmt::Display for Summary {
         };
         writeln!(
             f,
-            "  reorder buffer: duplicates dropped: {}; late dropped: {}; released early (buffer full): {}; reboots: {}",
+            "  reorder buffer: duplicates dropped: {}; late dropped: {}; late GPS passed on: {}; released early (buffer full): {}; reboots: {}",
             fmt4(&t.duplicates),
             fmt4(&t.late),
+            t.late_passed,
             t.forced,
             t.reboots
         )?;

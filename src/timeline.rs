@@ -53,6 +53,9 @@ pub struct TimelineStats {
     pub released: [u64; 4],
     pub duplicates: [u64; 4],
     pub late: [u64; 4],
+    /// GPS fixes that came after later samples were released and were passed
+    /// on at once (the estimator fuses them against its state history).
+    pub late_passed: u64,
     /// Released before their window ran out because the buffer was full.
     pub forced: u64,
     pub reboots: u64,
@@ -68,6 +71,7 @@ impl TimelineStats {
 pub struct Timeline {
     window_us: u64,
     reboot_jump_us: u64,
+    gps_late_us: u64,
     buf: VecDeque<Sample>,
     newest_us: Option<u64>,
     last_released_us: Option<u64>,
@@ -78,9 +82,16 @@ pub struct Timeline {
 
 impl Timeline {
     pub fn new(reorder_window_ms: u32, reboot_jump_ms: u32) -> Timeline {
+        Timeline::with_gps_lateness(reorder_window_ms, reboot_jump_ms, 0)
+    }
+
+    /// As [`Timeline::new`], passing GPS fixes up to `gps_late_ms` behind the
+    /// released samples straight on instead of dropping them.
+    pub fn with_gps_lateness(reorder_window_ms: u32, reboot_jump_ms: u32, gps_late_ms: u32) -> Timeline {
         Timeline {
             window_us: reorder_window_ms as u64 * 1000,
             reboot_jump_us: reboot_jump_ms as u64 * 1000,
+            gps_late_us: gps_late_ms as u64 * 1000,
             buf: VecDeque::with_capacity(CAPACITY),
             newest_us: None,
             last_released_us: None,
@@ -124,6 +135,20 @@ impl Timeline {
         if let Some(lr) = self.last_released_us
             && t < lr
         {
+            // A GPS fix arrives after its time of validity by the receiver
+            // latency plus the stream period; holding every IMU sample that
+            // long would delay the estimate. The estimator fuses a fix
+            // against its state history at the fix's time, so a late fix is
+            // passed on at once (still in order among fixes).
+            if s.kind() == SensorKind::Gps
+                && lr - t <= self.gps_late_us
+                && self.last_released_per_kind[k].is_none_or(|p| t > p)
+            {
+                self.stats.late_passed += 1;
+                self.last_released_per_kind[k] = Some(t);
+                out(TimelineEvent::Sample(s));
+                return;
+            }
             self.stats.late[k] += 1;
             if !self.logged_late[k] {
                 self.logged_late[k] = true;

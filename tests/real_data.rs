@@ -61,14 +61,23 @@ fn every_shared_tlog_replays_without_error() {
             &ardupilot
         };
         let mut last = 0u64;
+        let mut last_gps = 0u64;
         let mut order_ok = true;
+        let late_limit_us = cfg.decode.gps_late_ms as u64 * 1000;
         let summary = replay_file(f, cfg, false, |e| {
             if let Event::Sample(s) = e {
-                order_ok &= s.time_us() >= last;
-                last = s.time_us();
+                if s.kind() == SensorKind::Gps {
+                    // Late fixes are passed on out of order (bounded), in order among fixes.
+                    order_ok &= s.time_us() >= last_gps && s.time_us() + late_limit_us >= last;
+                    last_gps = s.time_us();
+                } else {
+                    order_ok &= s.time_us() >= last;
+                    last = s.time_us();
+                }
             }
             if let Event::Reboot { .. } = e {
                 last = 0;
+                last_gps = 0;
             }
         })
         .unwrap_or_else(|e| panic!("{e}"));

@@ -1,0 +1,80 @@
+//! `mavnav demo`, `mavnav sitl` and `mavnav score`: the mock autopilot
+//! (the separate `mavnav-sitl` crate, which shares no code with the
+//! estimator) and mavnav talking over real UDP sockets on loopback.
+
+use std::io::IsTerminal;
+
+use mavnav_sitl::{Flavour, LinkEndpoint, LiveScore, RunOptions, Scenario};
+
+use crate::config::Config;
+use crate::link::LinkUrl;
+use crate::live::{LiveReport, RunLimits, run_live};
+
+/// Result of a demo run: the mock's score against truth and our report.
+pub struct DemoResult {
+    pub score: LiveScore,
+    pub report: LiveReport,
+}
+
+/// The mock autopilot on `udpin:127.0.0.1:0`, mavnav on `udpout:` to it;
+/// runs the scenario at `speed` × real time for `duration_s` of simulated
+/// time (default: the whole scenario).
+pub async fn run_demo(
+    cfg: &Config,
+    scenario: &Scenario,
+    flavour: Flavour,
+    speed: f64,
+    duration_s: Option<f64>,
+    show_status: bool,
+) -> anyhow::Result<DemoResult> {
+    let ep = LinkEndpoint::open("udpin:127.0.0.1:0").await?;
+    let port = ep.local_addr()?.port();
+    let (score_tx, score_rx) = tokio::sync::watch::channel(LiveScore::default());
+    let (report_tx, report_rx) = tokio::sync::watch::channel(LiveReport::default());
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let opts = RunOptions {
+        speed,
+        duration_s,
+        status: Some(score_tx),
+        wait_for_peer_s: 10.0,
+    };
+    let sc = scenario.clone();
+    let mock = tokio::spawn(async move {
+        let r = mavnav_sitl::run_on_endpoint(&sc, flavour, ep, opts).await;
+        let _ = stop_tx.send(true);
+        r
+    });
+    let printer = show_status.then(|| {
+        let mut score_rx = score_rx.clone();
+        let report_rx = report_rx.clone();
+        let tty = std::io::stderr().is_terminal();
+        tokio::spawn(async move {
+            while score_rx.changed().await.is_ok() {
+                let line = format!("{} | {}", score_rx.borrow().status_line(), report_rx.borrow().status_line());
+                if tty {
+                    eprint!("\r{line}\x1b[K");
+                } else {
+                    eprintln!("{line}");
+                }
+            }
+        })
+    });
+    let url: LinkUrl = format!("udpout:127.0.0.1:{port}").parse()?;
+    let report = run_live(
+        cfg,
+        &url,
+        RunLimits {
+            duration: None,
+            status_to_stderr: false,
+            stop: Some(stop_rx),
+            status: Some(report_tx),
+        },
+    )
+    .await?;
+    let score = mock.await??;
+    if let Some(p) = printer {
+        p.abort();
+        eprintln!();
+    }
+    Ok(DemoResult { score, report })
+}

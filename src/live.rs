@@ -1,0 +1,402 @@
+//! `mavnav run`: the live loop. Frames from the link go through the same
+//! pipeline and estimator as replay; the estimate goes back to the autopilot
+//! as ODOMETRY (or VISION_*), at `output.rate_hz` of autopilot time, right
+//! after the IMU sample that produced it (lowest latency, and independent of
+//! how fast the autopilot's clock runs — a simulator may run faster).
+//!
+//! Also: HEARTBEAT at 1 Hz (MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID),
+//! TIMESYNC answers on the autopilot's boot clock (`crate::timesync`),
+//! MAV_CMD_SET_MESSAGE_INTERVAL stream requests on connect and after a
+//! reboot with their COMMAND_ACKs counted, rate-limited STATUSTEXT on state
+//! changes, the latency from an IMU sample's arrival to the estimate leaving
+//! (p50/p99), and a one-line status once per second.
+
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult,
+    MavSeverity, MavState, MavType, STATUSTEXT_DATA,
+};
+use tracing::{info, warn};
+
+use crate::config::Config;
+use crate::estimator::{Estimate, Estimator, NavMode, ResetReason};
+use crate::link::{Link, LinkUrl};
+use crate::output::odometry::{
+    FramePreset, OutputMode, estimator_type, odometry, vision_position, vision_speed,
+};
+use crate::pipeline::{Event, Pipeline};
+use crate::sample::{Sample, SensorKind};
+use crate::timesync::{BootClock, answer};
+
+/// Latency histogram, 0.1 ms bins up to 1 s (fixed size: no allocation per sample).
+#[derive(Clone)]
+pub struct Latency {
+    bins: Box<[u32; 10_001]>,
+    n: u64,
+}
+
+impl Default for Latency {
+    fn default() -> Self {
+        Latency {
+            bins: Box::new([0; 10_001]),
+            n: 0,
+        }
+    }
+}
+
+impl Latency {
+    pub fn add(&mut self, d: Duration) {
+        let i = ((d.as_secs_f64() * 1e4) as usize).min(10_000);
+        self.bins[i] += 1;
+        self.n += 1;
+    }
+
+    /// Quantile `q` (0..1), ms.
+    pub fn quantile_ms(&self, q: f64) -> Option<f64> {
+        if self.n == 0 {
+            return None;
+        }
+        let target = (q * self.n as f64).ceil().max(1.0) as u64;
+        let mut acc = 0u64;
+        for (i, c) in self.bins.iter().enumerate() {
+            acc += *c as u64;
+            if acc >= target {
+                return Some(i as f64 * 0.1);
+            }
+        }
+        None
+    }
+}
+
+/// What a live run did (printed at the end, and used by tests and the demo).
+#[derive(Clone, Default)]
+pub struct LiveReport {
+    pub frames_in: u64,
+    pub samples: [u64; 4],
+    pub estimates: u64,
+    pub sent: u64,
+    pub heartbeats_sent: u64,
+    pub timesync_answers: u64,
+    pub stream_requests: u64,
+    pub acks_accepted: u64,
+    pub acks_rejected: u64,
+    pub reboots: u64,
+    pub resets: u64,
+    pub fusion_seen: bool,
+    pub autopilot: Option<FramePreset>,
+    pub latency: Latency,
+    pub mode: Option<NavMode>,
+    pub last_estimate: Option<Estimate>,
+}
+
+impl LiveReport {
+    pub fn status_line(&self) -> String {
+        let p = |q| {
+            self.latency
+                .quantile_ms(q)
+                .map(|v| format!("{v:.1}"))
+                .unwrap_or_else(|| "-".into())
+        };
+        format!(
+            "{:<14} imu {:>7} gps {:>5} | sent {:>6} | latency p50 {} ms p99 {} ms | acks {}/{} | resets {} | fusion {}",
+            self.mode.map(|m| m.name()).unwrap_or("no data"),
+            self.samples[0],
+            self.samples[3],
+            self.sent,
+            p(0.5),
+            p(0.99),
+            self.acks_accepted,
+            self.stream_requests,
+            self.resets,
+            if self.fusion_seen { "seen" } else { "not seen" }
+        )
+    }
+}
+
+/// Options of one live run beyond the config.
+#[derive(Default)]
+pub struct RunLimits {
+    /// Stop after this long (wall clock).
+    pub duration: Option<Duration>,
+    /// Print the status line to stderr once per second.
+    pub status_to_stderr: bool,
+    /// Stop when this becomes `true` (the demo stops with the mock autopilot).
+    pub stop: Option<tokio::sync::watch::Receiver<bool>>,
+    /// Publish the report here once per second (for a combined status line).
+    pub status: Option<tokio::sync::watch::Sender<LiveReport>>,
+}
+
+struct Sender {
+    preset_cfg: String,
+    preset: Option<FramePreset>,
+    mode: OutputMode,
+    est_type: mavlink::dialects::common::MavEstimatorType,
+    vision: bool,
+    period_us: u64,
+    last_sent_us: Option<u64>,
+}
+
+fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f64)> {
+    let o = &cfg.output;
+    let mut v = Vec::new();
+    let imu_id = match (cfg.decode.imu_source.as_str(), preset) {
+        ("highres_imu", _) | ("auto", FramePreset::Px4) => 105,
+        ("raw_imu", _) => 27,
+        _ => 26,
+    };
+    v.push((imu_id, o.imu_rate_hz));
+    v.push((29, o.baro_rate_hz)); // SCALED_PRESSURE
+    v.push((24, o.gps_rate_hz)); // GPS_RAW_INT
+    v.push((2, 1.0)); // SYSTEM_TIME
+    v
+}
+
+fn set_interval(target: u8, msg_id: u32, rate_hz: f64) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: msg_id as f32,
+        param2: (1e6 / rate_hz) as f32,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        target_system: target,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+fn heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: text.into(),
+        id: 0,
+        chunk_seq: 0,
+    })
+}
+
+/// Run until the link closes or `limits.duration` passes.
+pub async fn run_live(cfg: &Config, url: &LinkUrl, limits: RunLimits) -> anyhow::Result<LiveReport> {
+    let o = &cfg.output;
+    let mut link = Link::open(url, o.sysid, o.compid).await?;
+    info!(url = %url, "link open");
+    let mut pipe = Pipeline::new(cfg);
+    let mut est = Estimator::new(&cfg.estimator_options());
+    let mut sender = Sender {
+        preset_cfg: o.autopilot.clone(),
+        preset: match o.autopilot.as_str() {
+            "px4" => Some(FramePreset::Px4),
+            "ardupilot" => Some(FramePreset::ArduPilot),
+            _ => None,
+        },
+        mode: OutputMode::parse(&o.mode).unwrap_or(OutputMode::Full),
+        est_type: estimator_type(&o.estimator_type)
+            .unwrap_or(mavlink::dialects::common::MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO),
+        vision: o.message == "vision",
+        period_us: (1e6 / o.rate_hz) as u64,
+        last_sent_us: None,
+    };
+    if sender.vision && sender.preset == Some(FramePreset::Px4) {
+        warn!("PX4 has no VISION_SPEED_ESTIMATE handler: use output.message = \"odometry\" for velocity");
+    }
+    let mut report = LiveReport::default();
+    let start = Instant::now();
+    let mut clock = BootClock::new(5_000_000);
+    let mut tick = tokio::time::interval(Duration::from_secs(1));
+    let mut autopilot_sysid: Option<u8> = None;
+    let mut requested = false;
+    let mut last_mode: Option<NavMode> = None;
+    let mut last_statustext: Option<Instant> = None;
+    let deadline = limits.duration.map(|d| start + d);
+    let mut out: Vec<MavMessage> = Vec::with_capacity(8);
+    let mut stop = limits.stop.clone();
+
+    loop {
+        let sleep_until = deadline.unwrap_or(start + Duration::from_secs(u32::MAX as u64));
+        tokio::select! {
+            _ = tokio::time::sleep_until(sleep_until.into()), if deadline.is_some() => break,
+            r = async { stop.as_mut().expect("guarded").changed().await }, if stop.is_some() => {
+                if r.is_err() || *stop.as_ref().expect("guarded").borrow() {
+                    break;
+                }
+            }
+            _ = tick.tick() => {
+                if link.send(&heartbeat()).is_ok() {
+                    report.heartbeats_sent += 1;
+                }
+                if limits.status_to_stderr {
+                    eprintln!("{}", report.status_line());
+                }
+                if let Some(tx) = &limits.status {
+                    let _ = tx.send(report.clone());
+                }
+            }
+            r = link.recv() => {
+                let Some(r) = r else { break };
+                report.frames_in += 1;
+                let arrival = Instant::now();
+                let local_us = (arrival - start).as_micros() as u64;
+                let frame = r.frame;
+                // Messages the live loop itself handles (not samples).
+                if let Ok(msg) = frame.parse() {
+                    match &msg {
+                        MavMessage::HEARTBEAT(h)
+                            if h.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID
+                                && h.mavtype != MavType::MAV_TYPE_GCS =>
+                        {
+                            if autopilot_sysid.is_none() {
+                                autopilot_sysid = Some(frame.sysid);
+                                info!(sysid = frame.sysid, autopilot = ?h.autopilot, "autopilot found");
+                            }
+                            if sender.preset_cfg == "auto" && sender.preset.is_none() {
+                                sender.preset = Some(if h.autopilot == MavAutopilot::MAV_AUTOPILOT_PX4 {
+                                    FramePreset::Px4
+                                } else {
+                                    FramePreset::ArduPilot
+                                });
+                            }
+                        }
+                        MavMessage::TIMESYNC(t) => {
+                            if let Some(now) = clock.boot_now_us(local_us)
+                                && let Some(a) = answer(t, now)
+                                && link.send(&MavMessage::TIMESYNC(a)).is_ok()
+                            {
+                                report.timesync_answers += 1;
+                            }
+                        }
+                        MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                            if a.result == MavResult::MAV_RESULT_ACCEPTED {
+                                report.acks_accepted += 1;
+                            } else {
+                                report.acks_rejected += 1;
+                                warn!(result = ?a.result, "the autopilot refused a stream request");
+                            }
+                        }
+                        MavMessage::STATUSTEXT(s) => {
+                            let text = s.text.to_str().unwrap_or_default().to_ascii_lowercase();
+                            if text.contains("external nav") || text.contains("vision") || text.contains("ext nav") {
+                                report.fusion_seen = true;
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                if !requested
+                    && o.request_streams
+                    && let (Some(target), Some(preset)) = (autopilot_sysid, sender.preset)
+                {
+                    for (id, rate) in stream_requests(cfg, preset) {
+                        if link.send(&set_interval(target, id, rate)).is_ok() {
+                            report.stream_requests += 1;
+                        }
+                    }
+                    requested = true;
+                }
+                out.clear();
+                let mut reboot = false;
+                pipe.push_frame(Some(r.arrival_unix_us), &frame, &mut |ev: &Event| match ev {
+                    Event::Sample(s) => {
+                        report.samples[kind_index(s.kind())] += 1;
+                        if let Sample::Imu(imu) = s {
+                            clock.observe(local_us, imu.time_us);
+                        }
+                        if let Some(e) = est.process(s) {
+                            report.estimates += 1;
+                            report.mode = Some(e.mode);
+                            let due = sender
+                                .last_sent_us
+                                .is_none_or(|t| e.time_us.saturating_sub(t) + 500 >= sender.period_us || e.time_us < t);
+                            if due && let Some(preset) = sender.preset {
+                                if sender.vision {
+                                    out.push(MavMessage::VISION_POSITION_ESTIMATE(vision_position(&e)));
+                                    out.push(MavMessage::VISION_SPEED_ESTIMATE(vision_speed(&e)));
+                                } else {
+                                    out.push(MavMessage::ODOMETRY(odometry(&e, preset, sender.mode, sender.est_type)));
+                                }
+                                sender.last_sent_us = Some(e.time_us);
+                            }
+                            report.last_estimate = Some(e);
+                        }
+                    }
+                    Event::Reboot { .. } => {
+                        reboot = true;
+                        est.reset(ResetReason::AutopilotReboot);
+                    }
+                    Event::Autopilot(_) => {}
+                });
+                let sent_before = report.sent;
+                for m in &out {
+                    if link.send(m).is_ok() {
+                        report.sent += 1;
+                    }
+                }
+                // Latency from the IMU sample to the estimate leaving: the
+                // boot clock now (least-delay mapping) minus the sample's time,
+                // so the reorder wait and the transport are included.
+                if report.sent > sent_before
+                    && let (Some(e), Some(now)) = (report.last_estimate, clock.boot_now_us(local_us + arrival.elapsed().as_micros() as u64))
+                {
+                    report.latency.add(Duration::from_micros(now.saturating_sub(e.time_us)));
+                }
+                if reboot {
+                    report.reboots += 1;
+                    clock.reset();
+                    sender.last_sent_us = None;
+                    requested = false; // re-request the streams
+                    warn!("autopilot reboot: estimator reset, streams re-requested");
+                }
+                report.resets = est.counters.resets;
+                let mode = est.mode();
+                if o.statustext && last_mode != Some(mode) {
+                    let quiet = last_statustext.is_some_and(|t| t.elapsed() < Duration::from_secs(2));
+                    if !quiet && mode != NavMode::Waiting {
+                        let sev = if mode == NavMode::DeadReckoning { MavSeverity::MAV_SEVERITY_WARNING } else { MavSeverity::MAV_SEVERITY_INFO };
+                        let _ = link.send(&statustext(sev, &format!("mavnav: {}", mode.name())));
+                        last_statustext = Some(Instant::now());
+                    }
+                    last_mode = Some(mode);
+                }
+            }
+        }
+    }
+    report.autopilot = sender.preset;
+    Ok(report)
+}
+
+fn kind_index(k: SensorKind) -> usize {
+    match k {
+        SensorKind::Imu => 0,
+        SensorKind::Mag => 1,
+        SensorKind::Baro => 2,
+        SensorKind::Gps => 3,
+    }
+}
+
+impl std::fmt::Display for LiveReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "live run:")?;
+        writeln!(f, "  frames in {}; samples imu {} mag {} baro {} gps {}", self.frames_in, self.samples[0], self.samples[1], self.samples[2], self.samples[3])?;
+        writeln!(f, "  estimates {}; sent {} ({:?} conventions)", self.estimates, self.sent, self.autopilot)?;
+        writeln!(
+            f,
+            "  latency IMU arrival → estimate sent: p50 {} ms, p99 {} ms",
+            self.latency.quantile_ms(0.5).map(|v| format!("{v:.1}")).unwrap_or("-".into()),
+            self.latency.quantile_ms(0.99).map(|v| format!("{v:.1}")).unwrap_or("-".into())
+        )?;
+        writeln!(f, "  stream requests {} (accepted {}, refused {}); heartbeats {}; TIMESYNC answers {}", self.stream_requests, self.acks_accepted, self.acks_rejected, self.heartbeats_sent, self.timesync_answers)?;
+        writeln!(f, "  autopilot reboots {}; estimator resets {}; fusion by the autopilot {}", self.reboots, self.resets, if self.fusion_seen { "reported" } else { "not reported" })
+    }
+}
