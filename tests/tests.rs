@@ -3,9 +3,11 @@
 mod allan;
 mod alloc;
 mod common;
+mod accuracy;
 mod decode;
 mod estimator;
 mod link;
+mod loopback;
 mod pipeline;
 mod real_data;
 mod tlog;

@@ -272,8 +272,11 @@ impl Estimator {
         out
     }
 
+    /// Cheap check on every IMU sample (nominal state and variances); the
+    /// full covariance is checked by the update routine after every fusion.
     fn guard_finite(&mut self) {
-        if !self.core.is_finite() {
+        let diag_ok = (0..N).all(|i| self.core.p[(i, i)].is_finite());
+        if !(self.core.x.is_finite() && diag_ok) {
             self.reset(ResetReason::NonFinite);
         }
     }

@@ -1,0 +1,74 @@
+//! Whole flows over real UDP sockets on loopback, faster than real time:
+//! the mock autopilot (`mavnav-sitl`, its own physics and sensor models)
+//! against `mavnav run`'s live loop, in both flavours, and with faults.
+
+use mavnav::config::Config;
+use mavnav::demo::run_demo;
+use mavnav_sitl::{Flavour, Scenario};
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn px4_flavour_static_start_then_flight_is_accepted_by_px4_rules() {
+    let sc = Scenario::load("survey").unwrap();
+    let cfg = Config::embedded_default();
+    let r = runtime()
+        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 20.0, Some(80.0), false))
+        .unwrap();
+    let e = &r.score.estimates;
+    println!("{}\n{}", r.score, r.report);
+    assert!(e.odometry > 1500, "{} ODOMETRY", e.odometry);
+    assert!(e.rate_hz > 25.0, "rate {}", e.rate_hz);
+    assert_eq!(r.report.acks_accepted, r.report.stream_requests);
+    assert!(r.report.stream_requests >= 3);
+    // Every rejection is the quality −1 we send while aligning.
+    let rejected: u64 = e.px4.rejected.values().sum();
+    assert!(e.px4.accepted > 1000, "{:?}", e.px4);
+    assert_eq!(rejected, *e.px4.rejected.get("quality_below_ekf2_ev_qmin").unwrap_or(&0));
+    assert_eq!(e.px4.gaps_over_limit, 0);
+    assert!(e.tilt_deg.rms() < 1.0, "tilt {}", e.tilt_deg.rms());
+    assert!(e.vel_mps.rms() < 0.15, "vel {}", e.vel_mps.rms());
+    assert!(r.report.timesync_answers > 100);
+}
+
+#[test]
+fn ardupilot_flavour_at_50_hz_is_accepted_by_ardupilot_rules() {
+    let sc = Scenario::load("survey").unwrap();
+    let cfg = Config::embedded_default();
+    let r = runtime()
+        .block_on(run_demo(&cfg, &sc, Flavour::ArduPilot, 20.0, Some(80.0), false))
+        .unwrap();
+    let e = &r.score.estimates;
+    println!("{}\n{}", r.score, r.report);
+    assert_eq!(r.report.autopilot, Some(mavnav::output::odometry::FramePreset::ArduPilot));
+    assert!(e.ardupilot.accepted > 1000, "{:?}", e.ardupilot);
+    assert_eq!(e.ardupilot.gaps_over_limit, 0);
+    assert!(r.report.samples[0] > 3000, "IMU samples {}", r.report.samples[0]);
+    assert!(e.tilt_deg.rms() < 1.5, "tilt {}", e.tilt_deg.rms());
+}
+
+#[test]
+fn faults_are_survived_reboot_resets_and_the_estimate_stays_finite() {
+    let sc = Scenario::load("survey_faults").unwrap();
+    let cfg = Config::embedded_default();
+    let r = runtime()
+        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 30.0, None, false))
+        .unwrap();
+    println!("{}\n{}", r.score, r.report);
+    assert!(r.report.reboots >= 1, "reboot detected");
+    assert!(r.report.resets >= 1, "estimator reset");
+    assert!(r.score.estimates.reset_counter_changes >= 2);
+    // Streams re-requested after the reboot.
+    assert!(r.report.stream_requests >= 8, "{}", r.report.stream_requests);
+    let last = r.report.last_estimate.expect("estimates after the faults");
+    assert!(last.q_nb.coords.iter().all(|v| v.is_finite()));
+    assert!(last.vel_ned_mps.iter().all(|v| v.is_finite()));
+    // After all that, the estimate is still good.
+    assert!(r.score.estimates.vel_mps.rms() < 1.0, "vel {}", r.score.estimates.vel_mps.rms());
+}
