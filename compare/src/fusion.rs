@@ -27,6 +27,16 @@ const MAX_SIGMA: f32 = 100.0;
 /// How often the not-yet-initialized driver tests its window for stillness, IMU samples.
 const WINDOW_CHECK_EVERY: u32 = 10;
 
+/// Which IMU noise figures fusion-nav runs with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImuFigures {
+    /// mavnav's `[imu]` densities, bias walks and turn-on bias σ (max/3).
+    Mavnav,
+    /// fusion-nav's `ImuNoise::default()` / `Initialization::default()`: its own
+    /// tuning, ten times PX4's white noise on purpose (vibration, coning).
+    Own,
+}
+
 /// Everything the driver sets; printed in the report.
 #[derive(Debug, Clone)]
 pub struct FusionSetup {
@@ -52,15 +62,32 @@ impl FusionSetup {
     /// fusion-nav's defaults (its IMU densities are its own tuned figures, see
     /// `ImuNoise::default`), with mavnav's figures where fusion-nav has the same
     /// knob, and gravity at the flight's first usable fix (mavnav computes it there too).
-    pub fn from_mavnav(opts: &EstimatorOptions, first_fix: Option<&GpsSample>) -> FusionSetup {
+    pub fn from_mavnav(
+        opts: &EstimatorOptions,
+        first_fix: Option<&GpsSample>,
+        imu: ImuFigures,
+    ) -> FusionSetup {
         let (lat_deg, alt_m) = first_fix.map_or(
             (opts.filter.default_lat_deg, opts.filter.default_alt_m),
             |g| (g.lat_deg, g.alt_msl_m),
         );
-        let config = Config {
+        let mut config = Config {
             gravity: normal_gravity_mps2(lat_deg.to_radians(), alt_m) as f32,
             ..Config::default()
         };
+        if imu == ImuFigures::Mavnav {
+            let i = &opts.imu;
+            config.imu = ImuNoise {
+                gyro_white: i.gyro_noise_density as f32,
+                accel_white: i.accel_noise_density as f32,
+                gyro_bias_walk: i.gyro_bias_random_walk as f32,
+                accel_bias_walk: i.accel_bias_random_walk as f32,
+            };
+            config.init.sigma_gyro_bias =
+                RadiansPerSecond::from_rad_per_s((i.gyro_turn_on_bias_max / 3.0) as f32);
+            config.init.sigma_accel_bias =
+                MetersPerSecond2::from_m_per_s2((i.accel_turn_on_bias_max / 3.0) as f32);
+        }
         FusionSetup {
             config,
             gps_delay_s: opts.gps.delay_ms * 1e-3,

@@ -22,7 +22,7 @@ use mavnav::estimator::{Estimate, Estimator};
 use mavnav::output::estimates_csv::EstimatesCsv;
 use mavnav::sample::Sample;
 
-use crate::fusion::{FusionNav, FusionSetup};
+use crate::fusion::{FusionNav, FusionSetup, ImuFigures};
 
 #[derive(Parser)]
 #[command(about = "Run mavnav and fusion-nav on the same samples CSV and compare")]
@@ -38,6 +38,19 @@ struct Args {
     /// GNSS receiver delay for both estimators, ms (default: the config's `gps.delay_ms`).
     #[arg(long)]
     gps_delay_ms: Option<f64>,
+    /// Time each estimator this many times (fresh instances; only the first run's
+    /// estimates are written) and report the median: the machine is shared.
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
+    /// IMU noise figures for fusion-nav: mavnav's `[imu]` section, or its own defaults.
+    #[arg(long, value_enum, default_value_t = FusionImu::Mavnav)]
+    fusion_imu: FusionImu,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum FusionImu {
+    Mavnav,
+    Own,
 }
 
 /// How many skipped-row messages are printed before only counting.
@@ -71,11 +84,19 @@ fn main() -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out_dir)
         .with_context(|| format!("create {}", args.out_dir.display()))?;
 
+    anyhow::ensure!(args.repeat >= 1, "--repeat must be at least 1");
+
     // mavnav.
     let mut est = Estimator::new(&opts);
-    let (mav_time, mav_rows) = run(&samples, &args.out_dir.join("mavnav.csv"), |s| {
+    let (first, mav_rows) = run(&samples, Some(&args.out_dir.join("mavnav.csv")), |s| {
         est.process(s)
     })?;
+    let mut times = vec![first];
+    for _ in 1..args.repeat {
+        let mut again = Estimator::new(&opts);
+        times.push(run(&samples, None, |s| again.process(s))?.0);
+    }
+    let mav_time = median(times);
     println!("mavnav: {:?}", est.counters);
     for st in est.aid_status() {
         println!(
@@ -89,18 +110,31 @@ fn main() -> anyhow::Result<()> {
         Sample::Gps(g) if g.fix_type >= opts.gps.min_fix_type => Some(*g),
         _ => None,
     });
-    let setup = FusionSetup::from_mavnav(&opts, first_fix.as_ref());
-    let mut fnav = FusionNav::new(setup, imu_rate_hz)?;
-    let (fn_time, fn_rows) = run(&samples, &args.out_dir.join("fusion_nav.csv"), |s| {
+    let figures = match args.fusion_imu {
+        FusionImu::Mavnav => ImuFigures::Mavnav,
+        FusionImu::Own => ImuFigures::Own,
+    };
+    let setup = FusionSetup::from_mavnav(&opts, first_fix.as_ref(), figures);
+    let mut fnav = FusionNav::new(setup.clone(), imu_rate_hz)?;
+    let (first, fn_rows) = run(&samples, Some(&args.out_dir.join("fusion_nav.csv")), |s| {
         fnav.process(s)
     })?;
+    let mut times = vec![first];
+    for _ in 1..args.repeat {
+        let mut again = FusionNav::new(setup.clone(), imu_rate_hz)?;
+        times.push(run(&samples, None, |s| again.process(s))?.0);
+    }
+    let fn_time = median(times);
     print_fusion_summary(&fnav);
 
     let imu = samples
         .iter()
         .filter(|s| matches!(s, Sample::Imu(_)))
         .count() as f64;
-    println!("\nIMU samples: {imu} (≈{imu_rate_hz:.0} Hz)");
+    println!(
+        "\nIMU samples: {imu} (≈{imu_rate_hz:.0} Hz); time = median of {} run(s)",
+        args.repeat
+    );
     println!(
         "{:<11} {:>9} {:>10} {:>14}",
         "estimator", "rows", "time_s", "imu_samples/s"
@@ -122,27 +156,45 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Feeds every sample to `step`, timing only `step`, and writes its estimates.
+/// Feeds every sample to `step`, timing only `step`; writes its estimates to
+/// `out` when given. Returns the time spent in `step` and the estimates made.
 fn run(
     samples: &[Sample],
-    out: &Path,
+    out: Option<&Path>,
     mut step: impl FnMut(&Sample) -> Option<Estimate>,
 ) -> anyhow::Result<(Duration, u64)> {
-    let file = File::create(out).with_context(|| format!("create {}", out.display()))?;
-    let mut csv = EstimatesCsv::new(BufWriter::new(file))?;
+    let mut csv = match out {
+        Some(p) => {
+            let file = File::create(p).with_context(|| format!("create {}", p.display()))?;
+            Some((EstimatesCsv::new(BufWriter::new(file))?, p))
+        }
+        None => None,
+    };
     let mut busy = Duration::ZERO;
+    let mut rows = 0;
     for s in samples {
         let t0 = Instant::now();
         let e = step(s);
         busy += t0.elapsed();
         if let Some(e) = e {
-            csv.write(&e)
-                .with_context(|| format!("write {}", out.display()))?;
+            rows += 1;
+            if let Some((w, p)) = csv.as_mut() {
+                w.write(&e)
+                    .with_context(|| format!("write {}", p.display()))?;
+            } else {
+                std::hint::black_box(e);
+            }
         }
     }
-    let rows = csv.rows();
-    csv.finish()?;
+    if let Some((w, _)) = csv {
+        w.finish()?;
+    }
     Ok((busy, rows))
+}
+
+fn median(mut v: Vec<Duration>) -> Duration {
+    v.sort_unstable();
+    v[v.len() / 2]
 }
 
 /// Median IMU interval → rate (sizes fusion-nav's initialization window).
@@ -174,7 +226,7 @@ fn print_fusion_summary(f: &FusionNav) {
     );
     println!(
         "  setup: gps delay {:.0} ms, σ floors pos {} m vel {} m/s, baro σ {} m, mag σ_B {} G, \
-         mag every {} ms, gravity {:.4}, imu {:?}",
+         mag every {} ms, gravity {:.4}, imu {:?}, init bias σ gyro {} accel {}",
         su.gps_delay_s * 1e3,
         su.gps_min_pos_std_m,
         su.gps_min_vel_std_mps,
@@ -182,7 +234,9 @@ fn print_fusion_summary(f: &FusionNav) {
         su.mag_noise_gauss,
         su.mag_period_us / 1000,
         su.config.gravity,
-        su.config.imu
+        su.config.imu,
+        su.config.init.sigma_gyro_bias.as_rad_per_s(),
+        su.config.init.sigma_accel_bias.as_m_per_s2()
     );
     for (name, c) in [
         ("gnss_position", st.gnss_horizontal),
