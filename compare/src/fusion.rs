@@ -461,3 +461,105 @@ impl FusionNav {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavnav::config::Config as MavConfig;
+
+    /// A level vehicle at rest: IMU at 200 Hz, baro and mag at 10 Hz, a 5 Hz GPS fix.
+    fn at_rest(seconds: u64) -> Vec<Sample> {
+        let mut out = Vec::new();
+        for i in 1..=seconds * 200 {
+            let t = i * 5_000;
+            out.push(Sample::Imu(MavImu {
+                time_us: t,
+                accel_mps2: Vector3::new(0.0, 0.0, -9.7958),
+                gyro_radps: Vector3::zeros(),
+                temperature_c: None,
+            }));
+            if i % 20 == 0 {
+                out.push(Sample::Baro(BaroSample {
+                    time_us: t,
+                    pressure_pa: 94_500.0 + if i % 40 == 0 { 1.0 } else { -1.0 },
+                    temperature_c: None,
+                }));
+                out.push(Sample::Mag(MagSample {
+                    time_us: t,
+                    field_gauss: Vector3::new(0.24, 0.0, -0.5),
+                }));
+            }
+            if i % 40 == 0 {
+                out.push(Sample::Gps(GpsSample {
+                    time_us: t,
+                    lat_deg: -35.363261,
+                    lon_deg: 149.1652299,
+                    alt_msl_m: 584.09,
+                    vel_n_mps: 0.0,
+                    vel_e_mps: 0.0,
+                    vel_valid: true,
+                    h_acc_m: Some(0.8),
+                    v_acc_m: Some(0.8),
+                    vel_acc_mps: Some(0.1),
+                    fix_type: 3,
+                    satellites: Some(10),
+                }));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn starts_static_and_stays_level_and_at_the_fix() {
+        let opts = MavConfig::embedded_default().estimator_options();
+        let samples = at_rest(8);
+        let setup = FusionSetup::from_mavnav(&opts, None, ImuFigures::Own);
+        let mut f = FusionNav::new(setup, 200.0).expect("valid config");
+        let estimates: Vec<Estimate> = samples.iter().filter_map(|s| f.process(s)).collect();
+        assert!(f.stats.static_start, "{:?}", f.stats);
+        let t0 = f.stats.initialized_at_us.expect("initialized");
+        assert!(
+            (2_000_000..=2_200_000).contains(&t0),
+            "initialized at {t0} µs"
+        );
+        let last = estimates.last().expect("estimates");
+        let (roll, pitch, _) = last.euler_rad();
+        assert!(roll.abs() < 0.01 && pitch.abs() < 0.01, "{roll} {pitch}");
+        assert!(f.stats.gnss_horizontal.accepted > 0, "{:?}", f.stats);
+        let (lat, lon, _) = last.lat_lon_alt().expect("origin placed by the fix");
+        assert!((lat + 35.363261).abs() < 1e-5 && (lon - 149.1652299).abs() < 1e-5);
+        assert!(last.vel_ned_mps.norm() < 0.1, "{}", last.vel_ned_mps);
+        assert!(last.pos_std_ned_m.x > 0.0 && last.att_std_rpy_rad.z > 0.0);
+    }
+
+    #[test]
+    fn refuses_unusable_fixes_like_mavnav() {
+        let opts = MavConfig::embedded_default().estimator_options();
+        let su = FusionSetup::from_mavnav(&opts, None, ImuFigures::Mavnav);
+        let Sample::Gps(good) = at_rest(1)
+            .into_iter()
+            .find(|s| matches!(s, Sample::Gps(_)))
+            .unwrap()
+        else {
+            unreachable!()
+        };
+        assert!(su.usable(&good));
+        assert!(!su.usable(&GpsSample {
+            fix_type: 2,
+            ..good
+        }));
+        assert!(!su.usable(&GpsSample {
+            satellites: Some(4),
+            ..good
+        }));
+        assert!(!su.usable(&GpsSample {
+            lat_deg: 0.0,
+            lon_deg: 0.0,
+            ..good
+        }));
+        assert!(!su.usable(&GpsSample {
+            h_acc_m: Some(9.0),
+            ..good
+        }));
+    }
+}
