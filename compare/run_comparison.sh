@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 OUT=${1:-/work/scratch/compare}
 SCRATCH=${SCRATCH:-/work/scratch}
 DATA=${MAVNAV_DATA_DIR:-$(pwd)/../shared/data}
-REPEAT=${REPEAT:-5}
+REPEAT=${REPEAT:-9}
 cargo build --release -p mavnav-compare
 BIN=target/release/mavnav-compare
 mkdir -p "$OUT"

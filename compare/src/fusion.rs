@@ -158,6 +158,8 @@ pub struct FusionNav {
     initialized: bool,
     window: VecDeque<StaticSample>,
     window_capacity: usize,
+    /// Nominal IMU period, µs: the interval a first sample, or one after a gap, stands for.
+    nominal_period_us: u64,
     since_check: u32,
     first_imu_us: Option<u64>,
     last_imu_us: Option<u64>,
@@ -184,6 +186,7 @@ impl FusionNav {
             initialized: false,
             window: VecDeque::with_capacity(window_capacity + 1),
             window_capacity,
+            nominal_period_us: (1e6 / imu_rate_hz.max(1.0)) as u64,
             since_check: 0,
             first_imu_us: None,
             last_imu_us: None,
@@ -230,7 +233,7 @@ impl FusionNav {
         // The interval each reading stands for; a first sample or a gap stands for
         // one nominal step (the gap itself is `predict`'s to coast across).
         let interval_us = if dt_us == 0 || dt_us > max_us {
-            5_000
+            self.nominal_period_us.min(max_us)
         } else {
             dt_us
         };

@@ -85,27 +85,6 @@ fn main() -> anyhow::Result<()> {
         .with_context(|| format!("create {}", args.out_dir.display()))?;
 
     anyhow::ensure!(args.repeat >= 1, "--repeat must be at least 1");
-
-    // mavnav.
-    let mut est = Estimator::new(&opts);
-    let (first, mav_rows) = run(&samples, Some(&args.out_dir.join("mavnav.csv")), |s| {
-        est.process(s)
-    })?;
-    let mut times = vec![first];
-    for _ in 1..args.repeat {
-        let mut again = Estimator::new(&opts);
-        times.push(run(&samples, None, |s| again.process(s))?.0);
-    }
-    let mav_time = median(times);
-    println!("mavnav: {:?}", est.counters);
-    for st in est.aid_status() {
-        println!(
-            "  {:>14}: fused {:>6} rejected {:>5}",
-            st.name, st.fused, st.rejected
-        );
-    }
-
-    // fusion-nav.
     let first_fix = samples.iter().find_map(|s| match s {
         Sample::Gps(g) if g.fix_type >= opts.gps.min_fix_type => Some(*g),
         _ => None,
@@ -115,16 +94,34 @@ fn main() -> anyhow::Result<()> {
         FusionImu::Own => ImuFigures::Own,
     };
     let setup = FusionSetup::from_mavnav(&opts, first_fix.as_ref(), figures);
+
+    // The first run of each writes its CSV; repeats (fresh instances) alternate
+    // between the two so a load change on the shared machine hits both alike.
+    let mut est = Estimator::new(&opts);
+    let (t, mav_rows) = run(&samples, Some(&args.out_dir.join("mavnav.csv")), |s| {
+        est.process(s)
+    })?;
+    let mut mav_times = vec![t];
     let mut fnav = FusionNav::new(setup.clone(), imu_rate_hz)?;
-    let (first, fn_rows) = run(&samples, Some(&args.out_dir.join("fusion_nav.csv")), |s| {
+    let (t, fn_rows) = run(&samples, Some(&args.out_dir.join("fusion_nav.csv")), |s| {
         fnav.process(s)
     })?;
-    let mut times = vec![first];
+    let mut fn_times = vec![t];
     for _ in 1..args.repeat {
+        let mut again = Estimator::new(&opts);
+        mav_times.push(run(&samples, None, |s| again.process(s))?.0);
         let mut again = FusionNav::new(setup.clone(), imu_rate_hz)?;
-        times.push(run(&samples, None, |s| again.process(s))?.0);
+        fn_times.push(run(&samples, None, |s| again.process(s))?.0);
     }
-    let fn_time = median(times);
+    let (mav_time, fn_time) = (median(mav_times), median(fn_times));
+
+    println!("mavnav: {:?}", est.counters);
+    for st in est.aid_status() {
+        println!(
+            "  {:>14}: fused {:>6} rejected {:>5}",
+            st.name, st.fused, st.rejected
+        );
+    }
     print_fusion_summary(&fnav);
 
     let imu = samples
