@@ -310,7 +310,9 @@ impl FusionNav {
             return;
         }
         let since = *self.gps_good_since_us.get_or_insert(g.time_us);
-        if !self.initialized || ((g.time_us - since) as f64) * 1e-6 < self.setup.gps_good_time_s {
+        if !self.initialized
+            || (g.time_us.saturating_sub(since) as f64) * 1e-6 < self.setup.gps_good_time_s
+        {
             return;
         }
         let su = &self.setup;
