@@ -50,7 +50,11 @@ pub async fn run_demo(
         let tty = std::io::stderr().is_terminal();
         tokio::spawn(async move {
             while score_rx.changed().await.is_ok() {
-                let line = format!("{} | {}", score_rx.borrow().status_line(), report_rx.borrow().status_line());
+                let line = format!(
+                    "{} | {}",
+                    score_rx.borrow().status_line(),
+                    report_rx.borrow().status_line()
+                );
                 if tty {
                     eprint!("\r{line}\x1b[K");
                 } else {

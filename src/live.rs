@@ -189,7 +189,11 @@ fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
 }
 
 /// Run until the link closes or `limits.duration` passes.
-pub async fn run_live(cfg: &Config, url: &LinkUrl, limits: RunLimits) -> anyhow::Result<LiveReport> {
+pub async fn run_live(
+    cfg: &Config,
+    url: &LinkUrl,
+    limits: RunLimits,
+) -> anyhow::Result<LiveReport> {
     let o = &cfg.output;
     let mut link = Link::open(url, o.sysid, o.compid).await?;
     info!(url = %url, "link open");
@@ -210,7 +214,9 @@ pub async fn run_live(cfg: &Config, url: &LinkUrl, limits: RunLimits) -> anyhow:
         last_sent_us: None,
     };
     if sender.vision && sender.preset == Some(FramePreset::Px4) {
-        warn!("PX4 has no VISION_SPEED_ESTIMATE handler: use output.message = \"odometry\" for velocity");
+        warn!(
+            "PX4 has no VISION_SPEED_ESTIMATE handler: use output.message = \"odometry\" for velocity"
+        );
     }
     let mut report = LiveReport::default();
     let start = Instant::now();
@@ -388,15 +394,47 @@ fn kind_index(k: SensorKind) -> usize {
 impl std::fmt::Display for LiveReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(f, "live run:")?;
-        writeln!(f, "  frames in {}; samples imu {} mag {} baro {} gps {}", self.frames_in, self.samples[0], self.samples[1], self.samples[2], self.samples[3])?;
-        writeln!(f, "  estimates {}; sent {} ({:?} conventions)", self.estimates, self.sent, self.autopilot)?;
+        writeln!(
+            f,
+            "  frames in {}; samples imu {} mag {} baro {} gps {}",
+            self.frames_in, self.samples[0], self.samples[1], self.samples[2], self.samples[3]
+        )?;
+        writeln!(
+            f,
+            "  estimates {}; sent {} ({:?} conventions)",
+            self.estimates, self.sent, self.autopilot
+        )?;
         writeln!(
             f,
             "  latency IMU arrival → estimate sent: p50 {} ms, p99 {} ms",
-            self.latency.quantile_ms(0.5).map(|v| format!("{v:.1}")).unwrap_or("-".into()),
-            self.latency.quantile_ms(0.99).map(|v| format!("{v:.1}")).unwrap_or("-".into())
+            self.latency
+                .quantile_ms(0.5)
+                .map(|v| format!("{v:.1}"))
+                .unwrap_or("-".into()),
+            self.latency
+                .quantile_ms(0.99)
+                .map(|v| format!("{v:.1}"))
+                .unwrap_or("-".into())
         )?;
-        writeln!(f, "  stream requests {} (accepted {}, refused {}); heartbeats {}; TIMESYNC answers {}", self.stream_requests, self.acks_accepted, self.acks_rejected, self.heartbeats_sent, self.timesync_answers)?;
-        writeln!(f, "  autopilot reboots {}; estimator resets {}; fusion by the autopilot {}", self.reboots, self.resets, if self.fusion_seen { "reported" } else { "not reported" })
+        writeln!(
+            f,
+            "  stream requests {} (accepted {}, refused {}); heartbeats {}; TIMESYNC answers {}",
+            self.stream_requests,
+            self.acks_accepted,
+            self.acks_rejected,
+            self.heartbeats_sent,
+            self.timesync_answers
+        )?;
+        writeln!(
+            f,
+            "  autopilot reboots {}; estimator resets {}; fusion by the autopilot {}",
+            self.reboots,
+            self.resets,
+            if self.fusion_seen {
+                "reported"
+            } else {
+                "not reported"
+            }
+        )
     }
 }

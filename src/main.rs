@@ -51,7 +51,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 sc.name,
                 duration.unwrap_or(sc.duration_s())
             );
-            let r = rt.block_on(mavnav::demo::run_demo(&cfg, &sc, fl, *speed, *duration, true))?;
+            let r = rt.block_on(mavnav::demo::run_demo(
+                &cfg, &sc, fl, *speed, *duration, true,
+            ))?;
             println!("{}", r.score);
             print!("{}", r.report);
             Ok(())
@@ -92,7 +94,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 return Ok(());
             }
             let rt = tokio::runtime::Runtime::new()?;
-            let score = rt.block_on(mavnav_sitl::run_on_link(&sc, fl, connect, *speed, *duration))?;
+            let score = rt.block_on(mavnav_sitl::run_on_link(
+                &sc, fl, connect, *speed, *duration,
+            ))?;
             println!("{score}");
             Ok(())
         }

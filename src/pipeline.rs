@@ -77,7 +77,11 @@ impl Pipeline {
         let d = &cfg.decode;
         Pipeline {
             decoder: Decoder::new(d),
-            timeline: Timeline::with_gps_lateness(d.reorder_window_ms, d.reboot_jump_ms, d.gps_late_ms),
+            timeline: Timeline::with_gps_lateness(
+                d.reorder_window_ms,
+                d.reboot_jump_ms,
+                d.gps_late_ms,
+            ),
             spans: [SensorSpan::default(); 4],
             autopilot_estimates: 0,
         }

@@ -87,7 +87,11 @@ impl Timeline {
 
     /// As [`Timeline::new`], passing GPS fixes up to `gps_late_ms` behind the
     /// released samples straight on instead of dropping them.
-    pub fn with_gps_lateness(reorder_window_ms: u32, reboot_jump_ms: u32, gps_late_ms: u32) -> Timeline {
+    pub fn with_gps_lateness(
+        reorder_window_ms: u32,
+        reboot_jump_ms: u32,
+        gps_late_ms: u32,
+    ) -> Timeline {
         Timeline {
             window_us: reorder_window_ms as u64 * 1000,
             reboot_jump_us: reboot_jump_ms as u64 * 1000,

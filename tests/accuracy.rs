@@ -27,7 +27,11 @@ fn survey_px4_meets_the_accuracy_and_consistency_targets() {
     assert!(r.vel_rms_mps <= 0.1, "vel {}", r.vel_rms_mps);
     assert!(r.vel_vert_rms_mps <= 0.1, "vd {}", r.vel_vert_rms_mps);
     assert!(r.pos_h_rms_m <= 1.0, "hpos {}", r.pos_h_rms_m);
-    assert!((0.90..=0.995).contains(&r.within_2sigma_all), "consistency {}", r.within_2sigma_all);
+    assert!(
+        (0.90..=0.995).contains(&r.within_2sigma_all),
+        "consistency {}",
+        r.within_2sigma_all
+    );
 }
 
 #[test]

@@ -1,9 +1,9 @@
 //! The one integration-test binary (one link step): every topic is a module.
 
+mod accuracy;
 mod allan;
 mod alloc;
 mod common;
-mod accuracy;
 mod decode;
 mod estimator;
 mod link;

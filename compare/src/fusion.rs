@@ -456,6 +456,7 @@ impl FusionNav {
             pos_rel_start_ned_m: pos,
             frame: self.frame.as_ref().map(|(_, f)| *f),
             gyro_bias_radps: gyro_bias,
+            gyro_bias_std_radps: Vector3::repeat(f64::NAN),
             accel_bias_mps2: v3(state.accel_bias.to_array()),
             angular_rate_body_radps: self.last_gyro_radps - gyro_bias,
             pos_std_ned_m: Vector3::new(std(0), std(1), std(2)),
