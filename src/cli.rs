@@ -116,6 +116,50 @@ pub enum Command {
         #[arg(long, value_name = "S")]
         to: Option<f64>,
     },
+    /// Allan deviation of a static recording: noise densities, bias
+    /// instability, random walks, a plot, and the `[imu]` config section.
+    Allan {
+        file: PathBuf,
+        /// imu, baro or mag.
+        #[arg(long, default_value = "imu")]
+        sensor: String,
+        /// Folder for the curves (CSV) and the log-log plot (SVG).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Print the fitted terms as JSON (SI units) instead of the summary.
+        #[arg(long)]
+        json: bool,
+        /// Sample rate, Hz (default: measured from the data).
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Largest τ wanted, s (refused if the record is too short for it).
+        #[arg(long, value_name = "S")]
+        max_tau: Option<f64>,
+        /// The file is a bare MAVLink byte stream.
+        #[arg(long)]
+        raw: bool,
+    },
+    /// Turn "largest error" figures into the `[imu]` noise terms (the notes' 3σ rules).
+    Noise {
+        /// IMU rate the high-frequency errors were seen at, Hz.
+        #[arg(long)]
+        rate: f64,
+        /// Largest high-frequency gyro error, rad/s.
+        #[arg(long)]
+        gyro_hf: f64,
+        /// Largest gyro bias drift over the horizon, rad/s.
+        #[arg(long)]
+        gyro_drift: f64,
+        /// Largest high-frequency accelerometer error, m/s².
+        #[arg(long)]
+        accel_hf: f64,
+        /// Largest accelerometer bias drift over the horizon, m/s².
+        #[arg(long)]
+        accel_drift: f64,
+        /// Horizon T of the drift figures, s (1/T is the transition frequency).
+        #[arg(long, default_value_t = 3600.0)]
+        horizon: f64,
+    },
     /// Print the observability analysis of the configured filter (at rest and in motion).
     Check,
     /// Run live against an autopilot.

@@ -113,6 +113,63 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             print!("{}", mavnav_sitl::score_csv_with(estimates, truth, &opts)?);
             Ok(())
         }
+        Command::Allan {
+            file,
+            sensor,
+            out,
+            json,
+            rate,
+            max_tau,
+            raw,
+        } => {
+            use mavnav::allan::{AllanOptions, AllanSensor, report};
+            let sensor = match sensor.as_str() {
+                "imu" => AllanSensor::Imu,
+                "baro" => AllanSensor::Baro,
+                "mag" => AllanSensor::Mag,
+                other => anyhow::bail!("--sensor {other}: expected imu, baro or mag"),
+            };
+            let opts = AllanOptions {
+                sensor,
+                rate_hz: *rate,
+                max_tau_s: *max_tau,
+                ..AllanOptions::default()
+            };
+            let (r, _summary) = mavnav::allan::from_tlog::allan_from_tlog(file, &cfg, *raw, &opts)?;
+            if *json {
+                println!("{}", report::to_json(&r));
+            } else {
+                print!("{}", report::summary(&r));
+                if let Some(section) = report::imu_config_section(&r) {
+                    println!("\n# paste into your mavnav config:\n{section}");
+                }
+            }
+            if let Some(dir) = out {
+                for p in report::write_outputs(&r, dir).map_err(anyhow::Error::msg)? {
+                    eprintln!("wrote {}", p.display());
+                }
+            }
+            Ok(())
+        }
+        Command::Noise {
+            rate,
+            gyro_hf,
+            gyro_drift,
+            accel_hf,
+            accel_drift,
+            horizon,
+        } => {
+            let r = mavnav::noise::run_noise(mavnav::noise::NoiseInputs {
+                rate_hz: *rate,
+                gyro_max_hf_error_radps: *gyro_hf,
+                gyro_max_drift_radps: *gyro_drift,
+                accel_max_hf_error_mps2: *accel_hf,
+                accel_max_drift_mps2: *accel_drift,
+                drift_horizon_s: *horizon,
+            })?;
+            print!("{}", r.to_toml_section());
+            Ok(())
+        }
         Command::Check => {
             let o = cfg.estimator_options();
             println!("observability of the linearized error model with the configured sensors");

@@ -19,6 +19,7 @@
 
 mod analyzer;
 pub mod fit;
+pub mod from_tlog;
 pub mod intake;
 pub mod oadev;
 pub mod plot;
