@@ -25,6 +25,9 @@ pub struct ReplayReport {
     pub resets: u64,
     pub reboots: u64,
     pub aid_lines: Vec<String>,
+    /// Every aiding source's status at the end (see `AidStatus`).
+    pub aid: [crate::estimator::update::AidStatus; 8],
+    pub gps_resets: u64,
     pub unobservable: Vec<&'static str>,
     pub compare: Option<Comparison>,
 }
@@ -131,6 +134,8 @@ pub fn run_replay(
         resets: est.counters.resets,
         reboots,
         aid_lines,
+        aid: est.aid_status(),
+        gps_resets: est.gps_resets(),
         unobservable: est.unobservable_states().to_vec(),
         compare: compare.then(|| compare_with_autopilot(&ours, &refs)),
     })

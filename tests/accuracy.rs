@@ -70,3 +70,66 @@ fn replay_is_deterministic_to_the_byte() {
     assert!(a.len() > 100_000);
     assert_eq!(a, b);
 }
+
+#[test]
+fn every_scripted_fault_gets_the_expected_response() {
+    // survey_faults: GPS outage 100–130 s, GPS jump 150–155 s, baro spikes
+    // 160–170 s, magnetic disturbance 175–185 s, IMU dropout 190–190.5 s,
+    // accelerometer clipping 195–200 s, reboot at 205 s, then packet loss,
+    // duplication, reordering and delay jitter on the link.
+    let dir = tempfile::tempdir().unwrap();
+    let tlog = dir.path().join("f.tlog");
+    let truth = dir.path().join("truth.csv");
+    let est = dir.path().join("est.csv");
+    record(
+        &Scenario::load("survey_faults").unwrap(),
+        Flavour::Px4,
+        &tlog,
+        &truth,
+    )
+    .unwrap();
+    let cfg = Config::embedded_default();
+    let rep = run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
+    println!("{rep}");
+    let aid = |name: &str| *rep.aid.iter().find(|a| a.name == name).unwrap();
+    // Reboot detected, estimator reset once, and it came back.
+    assert_eq!(rep.reboots, 1);
+    assert_eq!(rep.resets, 1);
+    // The GPS jump is rejected by the gate, not fused.
+    assert!(aid("gps_pos").rejected >= 10, "{:?}", aid("gps_pos"));
+    // Baro spikes are gated out.
+    assert!(aid("baro").rejected > 0, "{:?}", aid("baro"));
+    // Link duplicates and reordering are absorbed by the reorder buffer.
+    assert!(rep.summary.timeline.duplicates.iter().sum::<u64>() > 0);
+    // Outage bridged: during 100–130 s the position stays within 5 m and inside 3σ.
+    let outage = score_csv_with(
+        &est,
+        &truth,
+        &ScoreOptions {
+            from_time_usec: Some(100_000_000),
+            to_time_usec: Some(130_000_000),
+        },
+    )
+    .unwrap();
+    println!("outage:\n{outage}");
+    assert!(outage.pos_h_max_m < 5.0, "{}", outage.pos_h_max_m);
+    assert!(
+        outage.within_3sigma_pos_h > 0.95,
+        "{}",
+        outage.within_3sigma_pos_h
+    );
+    // The glitch window: the position did not follow the 25 m jump.
+    let glitch = score_csv_with(
+        &est,
+        &truth,
+        &ScoreOptions {
+            from_time_usec: Some(150_000_000),
+            to_time_usec: Some(156_000_000),
+        },
+    )
+    .unwrap();
+    assert!(glitch.pos_h_max_m < 3.0, "{}", glitch.pos_h_max_m);
+    // Every row is finite.
+    let text = std::fs::read_to_string(&est).unwrap();
+    assert!(!text.contains("NaN") && !text.contains("inf"));
+}

@@ -236,7 +236,9 @@ impl Estimator {
         self.mag.clear();
         self.zupt.clear();
         self.tilt.clear();
-        self.gps = GpsAid::new(&self.opts.gps);
+        // A new GPS aid (its timers are on the old boot clock), keeping the counters.
+        let old = std::mem::replace(&mut self.gps, GpsAid::new(&self.opts.gps));
+        self.gps.carry_counters_from(&old);
         self.last_imu = None;
         self.first_imu_us = None;
         self.rest_since_us = None;

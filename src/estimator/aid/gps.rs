@@ -150,6 +150,18 @@ impl GpsAid {
         }
     }
 
+    /// Keep the fused/rejected/reset counts of `old` (after an estimator
+    /// reset), but none of its times.
+    pub fn carry_counters_from(&mut self, old: &GpsAid) {
+        for (new, old) in [(&mut self.pos, &old.pos), (&mut self.vel, &old.vel)] {
+            new.fused = old.fused;
+            new.rejected = old.rejected;
+            new.invalid = old.invalid;
+        }
+        self.check_failures = old.check_failures;
+        self.resets = old.resets;
+    }
+
     pub fn options(&self) -> &GpsOptions {
         &self.opts
     }
