@@ -11,12 +11,16 @@ pub struct PastState {
     pub pos_ned_m: Vector3<f64>,
 }
 
-/// Ring buffer of past states, oldest first.
+/// Ring buffer of past states, oldest first. A correction applied to every
+/// stored state (`shift`) is kept as one running offset: entries are stored
+/// minus the offset and read plus it, so `shift` is O(1).
 #[derive(Debug, Clone)]
 pub struct History {
     buf: Box<[PastState]>,
     head: usize,
     len: usize,
+    offset_pos: Vector3<f64>,
+    offset_vel: Vector3<f64>,
 }
 
 impl History {
@@ -30,18 +34,26 @@ impl History {
             buf: vec![empty; cap.max(2)].into_boxed_slice(),
             head: 0,
             len: 0,
+            offset_pos: Vector3::zeros(),
+            offset_vel: Vector3::zeros(),
         }
     }
 
     pub fn clear(&mut self) {
         self.len = 0;
         self.head = 0;
+        self.offset_pos = Vector3::zeros();
+        self.offset_vel = Vector3::zeros();
     }
 
     pub fn push(&mut self, s: PastState) {
         let cap = self.buf.len();
         let idx = (self.head + self.len) % cap;
-        self.buf[idx] = s;
+        self.buf[idx] = PastState {
+            time_us: s.time_us,
+            vel_ned_mps: s.vel_ned_mps - self.offset_vel,
+            pos_ned_m: s.pos_ned_m - self.offset_pos,
+        };
         if self.len < cap {
             self.len += 1;
         } else {
@@ -49,19 +61,24 @@ impl History {
         }
     }
 
+    /// Entry `i` as stored (without the running offset).
     fn get(&self, i: usize) -> &PastState {
         &self.buf[(self.head + i) % self.buf.len()]
+    }
+
+    fn corrected(&self, s: &PastState) -> PastState {
+        PastState {
+            time_us: s.time_us,
+            vel_ned_mps: s.vel_ned_mps + self.offset_vel,
+            pos_ned_m: s.pos_ned_m + self.offset_pos,
+        }
     }
 
     /// Apply a correction to every stored state (after a measurement update,
     /// so later delayed measurements see corrected history).
     pub fn shift(&mut self, dpos: &Vector3<f64>, dvel: &Vector3<f64>) {
-        for i in 0..self.len {
-            let cap = self.buf.len();
-            let s = &mut self.buf[(self.head + i) % cap];
-            s.pos_ned_m += dpos;
-            s.vel_ned_mps += dvel;
-        }
+        self.offset_pos += dpos;
+        self.offset_vel += dvel;
     }
 
     /// The state at `time_us`, linearly interpolated; clamped to the stored span.
@@ -71,11 +88,11 @@ impl History {
         }
         let first = self.get(0);
         if time_us <= first.time_us {
-            return Some(*first);
+            return Some(self.corrected(first));
         }
         let last = self.get(self.len - 1);
         if time_us >= last.time_us {
-            return Some(*last);
+            return Some(self.corrected(last));
         }
         // Binary search for the bracketing pair.
         let (mut lo, mut hi) = (0, self.len - 1);
@@ -95,11 +112,11 @@ impl History {
         } else {
             0.0
         };
-        Some(PastState {
+        Some(self.corrected(&PastState {
             time_us,
             vel_ned_mps: a.vel_ned_mps.lerp(&b.vel_ned_mps, w),
             pos_ned_m: a.pos_ned_m.lerp(&b.pos_ned_m, w),
-        })
+        }))
     }
 }
 
@@ -121,5 +138,15 @@ mod tests {
         assert_eq!(h.at(0).unwrap().time_us, 20);
         assert!((h.at(35).unwrap().vel_ned_mps.x - 3.5).abs() < 1e-12);
         assert!((h.at(99).unwrap().vel_ned_mps.x - 5.0).abs() < 1e-12);
+        // A shift moves every stored state, and later pushes are unaffected.
+        h.shift(&Vector3::new(1.0, 0.0, 0.0), &Vector3::new(0.5, 0.0, 0.0));
+        assert!((h.at(35).unwrap().vel_ned_mps.x - 4.0).abs() < 1e-12);
+        assert!((h.at(35).unwrap().pos_ned_m.x - 1.0).abs() < 1e-12);
+        h.push(PastState {
+            time_us: 60,
+            vel_ned_mps: Vector3::new(9.0, 0.0, 0.0),
+            pos_ned_m: Vector3::zeros(),
+        });
+        assert!((h.at(60).unwrap().vel_ned_mps.x - 9.0).abs() < 1e-12);
     }
 }

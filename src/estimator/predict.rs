@@ -136,46 +136,45 @@ fn propagate_first_order(p: &mut Cov, acc: &CovAccumulator, noise: &ProcessNoise
     let e_vel_ba = -acc.r_dt;
     let t = acc.dt_s;
 
-    // M = P + E P (rows ATT, VEL, POS), from the original rows of P.
+    // M = P + E P (rows ATT, VEL, POS), from the original rows of P; in place.
     let row_att = e_att_bg * p.fixed_view::<3, N>(BG, 0);
-    let row_vel = e_vel_att * p.fixed_view::<3, N>(ATT, 0) + e_vel_ba * p.fixed_view::<3, N>(BA, 0);
+    let row_vel =
+        e_vel_att * p.fixed_view::<3, N>(ATT, 0) + e_vel_ba * p.fixed_view::<3, N>(BA, 0);
     let row_pos = p.fixed_view::<3, N>(VEL, 0) * t;
-    let mut m = *p;
     {
-        let mut v = m.fixed_view_mut::<3, N>(ATT, 0);
+        let mut v = p.fixed_view_mut::<3, N>(ATT, 0);
         v += &row_att;
     }
     {
-        let mut v = m.fixed_view_mut::<3, N>(VEL, 0);
+        let mut v = p.fixed_view_mut::<3, N>(VEL, 0);
         v += &row_vel;
     }
     {
-        let mut v = m.fixed_view_mut::<3, N>(POS, 0);
+        let mut v = p.fixed_view_mut::<3, N>(POS, 0);
         v += &row_pos;
     }
 
     // P' = M + M Eᵀ (columns ATT, VEL, POS), from the original columns of M.
-    let col_att = m.fixed_view::<N, 3>(0, BG) * e_att_bg.transpose();
-    let col_vel = m.fixed_view::<N, 3>(0, ATT) * e_vel_att.transpose()
-        + m.fixed_view::<N, 3>(0, BA) * e_vel_ba.transpose();
-    let col_pos = m.fixed_view::<N, 3>(0, VEL) * t;
+    let col_att = p.fixed_view::<N, 3>(0, BG) * e_att_bg.transpose();
+    let col_vel = p.fixed_view::<N, 3>(0, ATT) * e_vel_att.transpose()
+        + p.fixed_view::<N, 3>(0, BA) * e_vel_ba.transpose();
+    let col_pos = p.fixed_view::<N, 3>(0, VEL) * t;
     {
-        let mut v = m.fixed_view_mut::<N, 3>(0, ATT);
+        let mut v = p.fixed_view_mut::<N, 3>(0, ATT);
         v += &col_att;
     }
     {
-        let mut v = m.fixed_view_mut::<N, 3>(0, VEL);
+        let mut v = p.fixed_view_mut::<N, 3>(0, VEL);
         v += &col_vel;
     }
     {
-        let mut v = m.fixed_view_mut::<N, 3>(0, POS);
+        let mut v = p.fixed_view_mut::<N, 3>(0, POS);
         v += &col_pos;
     }
 
     for i in 0..GPS_ERR {
-        m[(i, i)] += noise.qc_diag[i] * t;
+        p[(i, i)] += noise.qc_diag[i] * t;
     }
-    *p = m;
     propagate_gauss_markov(p, noise, t);
 }
 
