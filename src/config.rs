@@ -404,12 +404,6 @@ impl Config {
         v.float("filter.min_att_std_deg", f.min_att_std_deg, 0.0, 10.0)?;
         v.float("filter.min_vel_std_mps", f.min_vel_std_mps, 0.0, 10.0)?;
         v.float("filter.min_pos_std_m", f.min_pos_std_m, 0.0, 100.0)?;
-        v.float(
-            "filter.reanchor_distance_m",
-            f.reanchor_distance_m,
-            100.0,
-            1e7,
-        )?;
         let o = &self.output;
         v.one_of("output.message", &o.message, &["odometry", "vision"])?;
         v.one_of(

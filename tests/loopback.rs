@@ -15,21 +15,21 @@ fn runtime() -> tokio::runtime::Runtime {
 }
 
 #[test]
-fn px4_flavour_static_start_then_flight_is_accepted_by_px4_rules() {
+fn px4_flavour_full_survey_is_accepted_by_px4_rules_and_accurate() {
     let sc = Scenario::load("survey").unwrap();
     let cfg = Config::embedded_default();
     let r = runtime()
-        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 10.0, Some(80.0), false))
+        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 12.0, None, false))
         .unwrap();
     let e = &r.score.estimates;
     println!("{}\n{}", r.score, r.report);
-    assert!(e.odometry > 1500, "{} ODOMETRY", e.odometry);
+    assert!(e.odometry > 8000, "{} ODOMETRY", e.odometry);
     assert!(e.rate_hz > 25.0, "rate {}", e.rate_hz);
     assert_eq!(r.report.acks_accepted, r.report.stream_requests);
     assert!(r.report.stream_requests >= 3);
     // Every rejection is the quality −1 we send while aligning.
     let rejected: u64 = e.px4.rejected.values().sum();
-    assert!(e.px4.accepted > 1000, "{:?}", e.px4);
+    assert!(e.px4.accepted > 7000, "{:?}", e.px4);
     assert_eq!(
         rejected,
         *e.px4
@@ -40,24 +40,19 @@ fn px4_flavour_static_start_then_flight_is_accepted_by_px4_rules() {
     // Gaps are measured in simulated time: a scheduling hiccup of the test
     // machine is multiplied by the speed-up, so allow a couple.
     assert!(e.px4.gaps_over_limit <= 3, "{:?}", e.px4);
-    assert!(e.tilt_deg.rms() < 1.0, "tilt {}", e.tilt_deg.rms());
-    assert!(e.vel_mps.rms() < 0.15, "vel {}", e.vel_mps.rms());
+    // Scored live by the mock on every estimate, aligning included.
+    assert!(e.tilt_deg.rms() < 0.5, "tilt {}", e.tilt_deg.rms());
+    assert!(e.yaw_deg.rms() < 2.0, "yaw {}", e.yaw_deg.rms());
+    assert!(e.vel_mps.rms() < 0.1, "vel {}", e.vel_mps.rms());
     assert!(r.report.timesync_answers > 100);
 }
 
 #[test]
-fn ardupilot_flavour_at_50_hz_is_accepted_by_ardupilot_rules() {
+fn ardupilot_flavour_full_survey_at_50_hz_is_accepted_by_ardupilot_rules() {
     let sc = Scenario::load("survey").unwrap();
     let cfg = Config::embedded_default();
     let r = runtime()
-        .block_on(run_demo(
-            &cfg,
-            &sc,
-            Flavour::ArduPilot,
-            10.0,
-            Some(80.0),
-            false,
-        ))
+        .block_on(run_demo(&cfg, &sc, Flavour::ArduPilot, 12.0, None, false))
         .unwrap();
     let e = &r.score.estimates;
     println!("{}\n{}", r.score, r.report);
@@ -65,14 +60,15 @@ fn ardupilot_flavour_at_50_hz_is_accepted_by_ardupilot_rules() {
         r.report.autopilot,
         Some(mavnav::output::odometry::FramePreset::ArduPilot)
     );
-    assert!(e.ardupilot.accepted > 1000, "{:?}", e.ardupilot);
+    assert!(e.ardupilot.accepted > 7000, "{:?}", e.ardupilot);
     assert!(e.ardupilot.gaps_over_limit <= 3, "{:?}", e.ardupilot);
     assert!(
         r.report.samples[0] > 3000,
         "IMU samples {}",
         r.report.samples[0]
     );
-    assert!(e.tilt_deg.rms() < 1.5, "tilt {}", e.tilt_deg.rms());
+    assert!(e.tilt_deg.rms() < 0.5, "tilt {}", e.tilt_deg.rms());
+    assert!(e.vel_mps.rms() < 0.1, "vel {}", e.vel_mps.rms());
 }
 
 #[test]

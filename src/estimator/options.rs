@@ -176,8 +176,6 @@ pub struct FilterOptions {
     pub min_att_std_deg: f64,
     pub min_vel_std_mps: f64,
     pub min_pos_std_m: f64,
-    /// Re-anchor the local frame when further than this from its origin, m.
-    pub reanchor_distance_m: f64,
 }
 
 /// All estimator options.

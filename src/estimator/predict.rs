@@ -138,8 +138,7 @@ fn propagate_first_order(p: &mut Cov, acc: &CovAccumulator, noise: &ProcessNoise
 
     // M = P + E P (rows ATT, VEL, POS), from the original rows of P; in place.
     let row_att = e_att_bg * p.fixed_view::<3, N>(BG, 0);
-    let row_vel =
-        e_vel_att * p.fixed_view::<3, N>(ATT, 0) + e_vel_ba * p.fixed_view::<3, N>(BA, 0);
+    let row_vel = e_vel_att * p.fixed_view::<3, N>(ATT, 0) + e_vel_ba * p.fixed_view::<3, N>(BA, 0);
     let row_pos = p.fixed_view::<3, N>(VEL, 0) * t;
     {
         let mut v = p.fixed_view_mut::<3, N>(ATT, 0);
