@@ -82,6 +82,8 @@ pub struct OutputConfig {
     pub gps_rate_hz: f64,
     /// Send STATUSTEXT on state changes (rate-limited).
     pub statustext: bool,
+    /// Also request TIMESYNC at this rate, Hz (0 = leave the autopilot's own rate).
+    pub timesync_rate_hz: f64,
 }
 
 /// How MAVLink messages become samples.
@@ -427,6 +429,7 @@ impl Config {
         v.float("output.imu_rate_hz", o.imu_rate_hz, 1.0, 2000.0)?;
         v.float("output.baro_rate_hz", o.baro_rate_hz, 1.0, 500.0)?;
         v.float("output.gps_rate_hz", o.gps_rate_hz, 1.0, 100.0)?;
+        v.float("output.timesync_rate_hz", o.timesync_rate_hz, 0.0, 100.0)?;
         Ok(())
     }
 }

@@ -26,7 +26,7 @@ use crate::output::odometry::{
     FramePreset, OutputMode, estimator_type, odometry, vision_position, vision_speed,
 };
 use crate::pipeline::{Event, Pipeline};
-use crate::sample::{Sample, SensorKind};
+use crate::sample::SensorKind;
 use crate::timesync::{BootClock, answer};
 
 /// Latency histogram, 0.1 ms bins up to 1 s (fixed size: no allocation per sample).
@@ -149,6 +149,9 @@ fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f64)> {
     v.push((29, o.baro_rate_hz)); // SCALED_PRESSURE
     v.push((24, o.gps_rate_hz)); // GPS_RAW_INT
     v.push((2, 1.0)); // SYSTEM_TIME
+    if o.timesync_rate_hz > 0.0 {
+        v.push((111, o.timesync_rate_hz)); // TIMESYNC (faster convergence where supported)
+    }
     v
 }
 
@@ -275,6 +278,14 @@ pub async fn run_live(
                                 });
                             }
                         }
+                        // The boot clock is observed at *arrival* (before the
+                        // reorder buffer), from the autopilot's IMU stamps.
+                        MavMessage::HIGHRES_IMU(m) if Some(frame.sysid) == autopilot_sysid => {
+                            clock.observe(local_us, m.time_usec);
+                        }
+                        MavMessage::SCALED_IMU(m) if Some(frame.sysid) == autopilot_sysid => {
+                            clock.observe(local_us, m.time_boot_ms as u64 * 1000);
+                        }
                         MavMessage::TIMESYNC(t) => {
                             if let Some(now) = clock.boot_now_us(local_us)
                                 && let Some(a) = answer(t, now)
@@ -316,9 +327,6 @@ pub async fn run_live(
                 pipe.push_frame(Some(r.arrival_unix_us), &frame, &mut |ev: &Event| match ev {
                     Event::Sample(s) => {
                         report.samples[kind_index(s.kind())] += 1;
-                        if let Sample::Imu(imu) = s {
-                            clock.observe(local_us, imu.time_us);
-                        }
                         if let Some(e) = est.process(s) {
                             report.estimates += 1;
                             report.mode = Some(e.mode);

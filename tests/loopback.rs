@@ -98,3 +98,34 @@ fn faults_are_survived_reboot_resets_and_the_estimate_stays_finite() {
         r.score.estimates.vel_mps.rms()
     );
 }
+
+#[test]
+fn px4_timesync_converges_on_our_boot_clock_answers() {
+    // PX4's offset filter needs 500 exchanges with RTT < 10 ms (in simulated
+    // time here), so run near real time and ask for TIMESYNC at 50 Hz.
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.duration_s = Some(16.0);
+    let mut cfg = Config::embedded_default();
+    cfg.output.timesync_rate_hz = 50.0;
+    let r = runtime()
+        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 1.25, None, false))
+        .unwrap();
+    println!("{}\n{}", r.score, r.report);
+    assert!(
+        r.report.timesync_answers >= 500,
+        "{}",
+        r.report.timesync_answers
+    );
+    assert!(
+        r.score.timesync_converged,
+        "accepted {}",
+        r.score.timesync_accepted
+    );
+    // We answer on the autopilot's own boot clock: the offset is the
+    // transport delay, not the companion's clock.
+    assert!(
+        r.score.timesync_offset_us.abs() < 5_000,
+        "offset {} µs",
+        r.score.timesync_offset_us
+    );
+}
