@@ -88,6 +88,39 @@ pub struct LiveReport {
     pub latency: Latency,
     pub mode: Option<NavMode>,
     pub last_estimate: Option<Estimate>,
+    /// First and last boot time seen per sensor (imu, mag, baro, gps), for rates.
+    pub span_us: [Option<(u64, u64)>; 4],
+    /// Samples inside `span_us` (reset with it after a reboot).
+    pub span_count: [u64; 4],
+    /// Rates asked for (imu, baro, gps), Hz.
+    pub asked_hz: [f64; 3],
+}
+
+impl LiveReport {
+    /// Received rate of a sensor on the autopilot's clock, Hz.
+    pub fn rate_hz(&self, k: usize) -> Option<f64> {
+        let (a, b) = self.span_us[k]?;
+        (b > a && self.span_count[k] > 1)
+            .then(|| (self.span_count[k] - 1) as f64 / ((b - a) as f64 * 1e-6))
+    }
+
+    fn rates_line(&self) -> String {
+        let r = |k: usize| {
+            self.rate_hz(k)
+                .map(|v| format!("{v:.1}"))
+                .unwrap_or_else(|| "-".into())
+        };
+        format!(
+            "imu {} Hz (asked {}), baro {} Hz (asked {}), gps {} Hz (asked {}), mag {} Hz",
+            r(0),
+            self.asked_hz[0],
+            r(2),
+            self.asked_hz[1],
+            r(3),
+            self.asked_hz[2],
+            r(1)
+        )
+    }
 }
 
 impl LiveReport {
@@ -99,9 +132,10 @@ impl LiveReport {
                 .unwrap_or_else(|| "-".into())
         };
         format!(
-            "{:<14} imu {:>7} gps {:>5} | sent {:>6} | latency p50 {} ms p99 {} ms | acks {}/{} | resets {} | fusion {}",
+            "{:<14} imu {:>7} ({:.0} Hz) gps {:>5} | sent {:>6} | latency p50 {} ms p99 {} ms | acks {}/{} | resets {} | fusion {}",
             self.mode.map(|m| m.name()).unwrap_or("no data"),
             self.samples[0],
+            self.rate_hz(0).unwrap_or(0.0),
             self.samples[3],
             self.sent,
             p(0.5),
@@ -221,7 +255,10 @@ pub async fn run_live(
             "PX4 has no VISION_SPEED_ESTIMATE handler: use output.message = \"odometry\" for velocity"
         );
     }
-    let mut report = LiveReport::default();
+    let mut report = LiveReport {
+        asked_hz: [o.imu_rate_hz, o.baro_rate_hz, o.gps_rate_hz],
+        ..LiveReport::default()
+    };
     let start = Instant::now();
     let mut clock = BootClock::new(5_000_000);
     let mut tick = tokio::time::interval(Duration::from_secs(1));
@@ -326,7 +363,14 @@ pub async fn run_live(
                 let mut reboot = false;
                 pipe.push_frame(Some(r.arrival_unix_us), &frame, &mut |ev: &Event| match ev {
                     Event::Sample(s) => {
-                        report.samples[kind_index(s.kind())] += 1;
+                        let k = kind_index(s.kind());
+                        report.samples[k] += 1;
+                        report.span_count[k] += 1;
+                        let t = s.time_us();
+                        report.span_us[k] = Some(match report.span_us[k] {
+                            Some((a, b)) if t >= a => (a, b.max(t)),
+                            _ => (t, t),
+                        });
                         if let Some(e) = est.process(s) {
                             report.estimates += 1;
                             report.mode = Some(e.mode);
@@ -347,6 +391,8 @@ pub async fn run_live(
                     }
                     Event::Reboot { .. } => {
                         reboot = true;
+                        report.span_us = [None; 4];
+                        report.span_count = [0; 4];
                         est.reset(ResetReason::AutopilotReboot);
                     }
                     Event::Autopilot(_) => {}
@@ -412,6 +458,7 @@ impl std::fmt::Display for LiveReport {
             "  estimates {}; sent {} ({:?} conventions)",
             self.estimates, self.sent, self.autopilot
         )?;
+        writeln!(f, "  rates received: {}", self.rates_line())?;
         writeln!(
             f,
             "  latency IMU arrival → estimate sent: p50 {} ms, p99 {} ms",
