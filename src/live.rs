@@ -94,6 +94,11 @@ pub struct LiveReport {
     pub span_count: [u64; 4],
     /// Rates asked for (imu, baro, gps), Hz.
     pub asked_hz: [f64; 3],
+    /// The aiding sources' status at the end, and GPS resets.
+    pub aid: [crate::estimator::update::AidStatus; 8],
+    pub gps_resets: u64,
+    /// Modes the estimator went through (waiting, aligning, navigating, dead_reckoning).
+    pub modes_seen: [bool; 4],
 }
 
 impl LiveReport {
@@ -428,11 +433,14 @@ pub async fn run_live(
                         last_statustext = Some(Instant::now());
                     }
                     last_mode = Some(mode);
+                    report.modes_seen[mode as usize] = true;
                 }
             }
         }
     }
     report.autopilot = sender.preset;
+    report.aid = est.aid_status();
+    report.gps_resets = est.gps_resets();
     Ok(report)
 }
 

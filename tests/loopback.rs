@@ -91,6 +91,16 @@ fn faults_are_survived_reboot_resets_and_the_estimate_stays_finite() {
     let last = r.report.last_estimate.expect("estimates after the faults");
     assert!(last.q_nb.coords.iter().all(|v| v.is_finite()));
     assert!(last.vel_ned_mps.iter().all(|v| v.is_finite()));
+    // The GPS jump (150–155 s) is rejected by the gate, not followed.
+    let gps = r.report.aid.iter().find(|a| a.name == "gps_pos").unwrap();
+    assert!(gps.rejected >= 10, "{gps:?}");
+    // The 30 s outage is bridged: dead reckoning, then GPS taken back inside
+    // the gate. The one reset to GPS allowed is the restart after the reboot
+    // (a new estimator whose first fixes are far from its air start).
+    assert!(r.report.modes_seen[mavnav::estimator::NavMode::DeadReckoning as usize]);
+    assert!(r.report.gps_resets <= 1, "{}", r.report.gps_resets);
+    // Lost, duplicated and reordered packets: counted by the mock, absorbed here.
+    assert!(r.score.link.lost > 0 && r.score.link.duplicated > 0 && r.score.link.reordered > 0);
     // After all that, the estimate is still good.
     assert!(
         r.score.estimates.vel_mps.rms() < 1.0,
