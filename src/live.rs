@@ -395,6 +395,10 @@ pub async fn run_live(
                         }
                     }
                     Event::Reboot { .. } => {
+                        // Estimates from the samples flushed just before the
+                        // reboot carry the old boot clock: sending one would make
+                        // the rebooted autopilot reject every newer-but-smaller stamp.
+                        out.clear();
                         reboot = true;
                         report.span_us = [None; 4];
                         report.span_count = [0; 4];

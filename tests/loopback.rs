@@ -101,6 +101,19 @@ fn faults_are_survived_reboot_resets_and_the_estimate_stays_finite() {
     assert!(r.report.gps_resets <= 1, "{}", r.report.gps_resets);
     // Lost, duplicated and reordered packets: counted by the mock, absorbed here.
     assert!(r.score.link.lost > 0 && r.score.link.duplicated > 0 && r.score.link.reordered > 0);
+    // No estimate stamped on the old boot clock reaches the rebooted
+    // autopilot (PX4 would then drop every newer-but-smaller stamp).
+    let not_increasing = *r
+        .score
+        .estimates
+        .px4
+        .rejected
+        .get("time_usec_not_increasing")
+        .unwrap_or(&0);
+    assert!(
+        not_increasing < 50,
+        "{not_increasing} PX4 rejections for non-increasing time_usec"
+    );
     // After all that, the estimate is still good.
     assert!(
         r.score.estimates.vel_mps.rms() < 1.0,
