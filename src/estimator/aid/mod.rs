@@ -10,6 +10,38 @@ pub mod mag;
 pub mod tilt;
 pub mod zero_velocity;
 
+/// Lets a pseudo-measurement through at most once per period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RateLimit {
+    period_us: u64,
+    last_us: Option<u64>,
+}
+
+impl RateLimit {
+    pub fn new(rate_hz: f64) -> RateLimit {
+        RateLimit {
+            period_us: (1e6 / rate_hz) as u64,
+            last_us: None,
+        }
+    }
+
+    /// True (and the period restarts) when a period has passed since the last `true`.
+    pub fn ready(&mut self, time_us: u64) -> bool {
+        if self
+            .last_us
+            .is_some_and(|t| time_us.saturating_sub(t) < self.period_us)
+        {
+            return false;
+        }
+        self.last_us = Some(time_us);
+        true
+    }
+
+    pub fn clear(&mut self) {
+        self.last_us = None;
+    }
+}
+
 /// Wrap an angle to (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
     let mut a = a % std::f64::consts::TAU;

@@ -6,6 +6,7 @@
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
+use super::RateLimit;
 use crate::estimator::core::Core;
 use crate::estimator::options::TiltOptions;
 use crate::estimator::state::{ATT, BA, N, Nominal, skew};
@@ -41,7 +42,7 @@ pub struct TiltAid {
     pub status: AidStatus,
     opts: TiltOptions,
     gate: Gate,
-    last_us: Option<u64>,
+    limit: RateLimit,
 }
 
 impl TiltAid {
@@ -50,12 +51,12 @@ impl TiltAid {
             status: AidStatus::new("tilt"),
             opts: opts.clone(),
             gate: Gate::from_sigma(5.0),
-            last_us: None,
+            limit: RateLimit::new(opts.rate_hz),
         }
     }
 
     pub fn clear(&mut self) {
-        self.last_us = None;
+        self.limit.clear();
     }
 
     /// Fuse the window-mean specific force, σ scaled by `sigma_scale`.
@@ -69,13 +70,9 @@ impl TiltAid {
         if !self.opts.enabled {
             return None;
         }
-        let period_us = (1e6 / self.opts.rate_hz) as u64;
-        if let Some(t) = self.last_us
-            && time_us.saturating_sub(t) < period_us
-        {
+        if !self.limit.ready(time_us) {
             return None;
         }
-        self.last_us = Some(time_us);
         let m = tilt_measurement(
             mean_accel,
             &core.x,

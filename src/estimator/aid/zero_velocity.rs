@@ -6,6 +6,7 @@
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
+use super::RateLimit;
 use crate::estimator::core::Core;
 use crate::estimator::options::ZuptOptions;
 use crate::estimator::state::{ATT, BG, N, Nominal, VEL, skew};
@@ -54,7 +55,7 @@ pub struct ZeroVelocityAid {
     pub angular_rate: AidStatus,
     opts: ZuptOptions,
     gate: Gate,
-    last_us: Option<u64>,
+    limit: RateLimit,
 }
 
 impl ZeroVelocityAid {
@@ -66,12 +67,12 @@ impl ZeroVelocityAid {
             // Rest is already established by the detector: a wide gate only
             // guards against a numerically absurd innovation.
             gate: Gate::from_sigma(10.0),
-            last_us: None,
+            limit: RateLimit::new(opts.rate_hz),
         }
     }
 
     pub fn clear(&mut self) {
-        self.last_us = None;
+        self.limit.clear();
     }
 
     /// Fuse at `rate_hz` while at rest. `mean_gyro` is the rest window's mean.
@@ -84,13 +85,9 @@ impl ZeroVelocityAid {
         if !self.opts.enabled {
             return None;
         }
-        let period_us = (1e6 / self.opts.rate_hz) as u64;
-        if let Some(t) = self.last_us
-            && time_us.saturating_sub(t) < period_us
-        {
+        if !self.limit.ready(time_us) {
             return None;
         }
-        self.last_us = Some(time_us);
         let m = zero_velocity_measurement(&core.x, self.opts.velocity_noise_mps);
         let o = core.fuse(&m, &self.gate, &[], &mut self.velocity, time_us);
         let m = zero_rate_measurement(
