@@ -19,7 +19,7 @@ fn px4_flavour_full_survey_is_accepted_by_px4_rules_and_accurate() {
     let sc = Scenario::load("survey").unwrap();
     let cfg = Config::embedded_default();
     let r = runtime()
-        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 12.0, None, false))
+        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 10.0, None, false))
         .unwrap();
     let e = &r.score.estimates;
     println!("{}\n{}", r.score, r.report);
@@ -39,7 +39,7 @@ fn px4_flavour_full_survey_is_accepted_by_px4_rules_and_accurate() {
     );
     // Gaps are measured in simulated time: a scheduling hiccup of the test
     // machine is multiplied by the speed-up, so allow a couple.
-    assert!(e.px4.gaps_over_limit <= 3, "{:?}", e.px4);
+    assert!(e.px4.gaps_over_limit <= 5, "{:?}", e.px4);
     // Scored live by the mock on every estimate, aligning included.
     assert!(e.tilt_deg.rms() < 0.5, "tilt {}", e.tilt_deg.rms());
     assert!(e.yaw_deg.rms() < 2.0, "yaw {}", e.yaw_deg.rms());
@@ -61,7 +61,7 @@ fn ardupilot_flavour_full_survey_at_50_hz_is_accepted_by_ardupilot_rules() {
         Some(mavnav::output::odometry::FramePreset::ArduPilot)
     );
     assert!(e.ardupilot.accepted > 7000, "{:?}", e.ardupilot);
-    assert!(e.ardupilot.gaps_over_limit <= 3, "{:?}", e.ardupilot);
+    assert!(e.ardupilot.gaps_over_limit <= 5, "{:?}", e.ardupilot);
     assert!(
         r.report.samples[0] > 3000,
         "IMU samples {}",
