@@ -52,7 +52,7 @@ fn ardupilot_flavour_full_survey_at_50_hz_is_accepted_by_ardupilot_rules() {
     let sc = Scenario::load("survey").unwrap();
     let cfg = Config::embedded_default();
     let r = runtime()
-        .block_on(run_demo(&cfg, &sc, Flavour::ArduPilot, 12.0, None, false))
+        .block_on(run_demo(&cfg, &sc, Flavour::ArduPilot, 10.0, None, false))
         .unwrap();
     let e = &r.score.estimates;
     println!("{}\n{}", r.score, r.report);
