@@ -29,6 +29,9 @@ use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
 use crate::timesync::{BootClock, answer};
 
+/// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, STATUSTEXT.
+const LIVE_MSG_IDS: [u32; 6] = [0, 26, 77, 105, 111, 253];
+
 /// Latency histogram, 0.1 ms bins up to 1 s (fixed size: no allocation per sample).
 #[derive(Clone)]
 pub struct Latency {
@@ -302,7 +305,12 @@ pub async fn run_live(
                 let local_us = (arrival - start).as_micros() as u64;
                 let frame = r.frame;
                 // Messages the live loop itself handles (not samples).
-                if let Ok(msg) = frame.parse() {
+                // Only the few messages this loop handles are parsed here (the
+                // pipeline decodes the sensor ones itself): HEARTBEAT, IMU stamps,
+                // TIMESYNC, COMMAND_ACK, STATUSTEXT.
+                if LIVE_MSG_IDS.contains(&frame.msgid)
+                    && let Ok(msg) = frame.parse()
+                {
                     match &msg {
                         MavMessage::HEARTBEAT(h)
                             if h.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID
