@@ -9,8 +9,8 @@ use mavnav::estimator::aid::baro::baro_measurement;
 use mavnav::estimator::aid::gps::gps_position_measurement;
 use mavnav::estimator::aid::mag::mag_3d_measurement;
 use mavnav::estimator::predict::{CovAccumulator, Discretization, propagate_covariance};
-use mavnav::estimator::state::{Cov, StateMask};
-use mavnav::estimator::update::{AidStatus, Gate, fuse};
+use mavnav::estimator::state::{Cov, N, StateMask};
+use mavnav::estimator::update::{AidStatus, Gate, Measurement, fuse};
 use mavnav::estimator::{Estimator, process_noise};
 use mavnav::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
 use nalgebra::{Matrix3, Vector3};
@@ -125,19 +125,18 @@ fn covariance_step_exact_van_loan(b: Bencher) {
     });
 }
 
-#[divan::bench]
-fn update_gps_position_3d(b: Bencher) {
-    let m = gps_position_measurement(&Vector3::new(0.3, -0.2, 0.1), &Vector3::zeros(), 0.5, 0.8);
+/// One fusion through the shared update routine, from the same `P` each time.
+fn bench_fuse<const M: usize>(b: Bencher, m: &Measurement<M>) {
     let gate = Gate::from_sigma(5.0);
     b.bench(|| {
         let mut p = covariance();
-        let mut st = AidStatus::new("gps");
+        let mut st = AidStatus::new("bench");
         black_box(fuse(
             &mut p,
-            &m,
+            m,
             &gate,
             &StateMask::all(),
-            &[0.0; 25],
+            &[0.0; N],
             &mut st,
             0,
         ))
@@ -145,23 +144,16 @@ fn update_gps_position_3d(b: Bencher) {
 }
 
 #[divan::bench]
+fn update_gps_position_3d(b: Bencher) {
+    bench_fuse(
+        b,
+        &gps_position_measurement(&Vector3::new(0.3, -0.2, 0.1), &Vector3::zeros(), 0.5, 0.8),
+    );
+}
+
+#[divan::bench]
 fn update_baro_1d(b: Bencher) {
-    let x = Default::default();
-    let m = baro_measurement(500.0, &x, 499.5, 0.5);
-    let gate = Gate::from_sigma(5.0);
-    b.bench(|| {
-        let mut p = covariance();
-        let mut st = AidStatus::new("baro");
-        black_box(fuse(
-            &mut p,
-            &m,
-            &gate,
-            &StateMask::all(),
-            &[0.0; 25],
-            &mut st,
-            0,
-        ))
-    });
+    bench_fuse(b, &baro_measurement(500.0, &Default::default(), 499.5, 0.5));
 }
 
 #[divan::bench]
@@ -170,19 +162,8 @@ fn update_mag_3d(b: Bencher) {
         mag_earth_ned_gauss: Vector3::new(0.21, 0.01, 0.43),
         ..Default::default()
     };
-    let m = mag_3d_measurement(&Vector3::new(0.2, 0.02, 0.44), &x, 0.01);
-    let gate = Gate::from_sigma(5.0);
-    b.bench(|| {
-        let mut p = covariance();
-        let mut st = AidStatus::new("mag");
-        black_box(fuse(
-            &mut p,
-            &m,
-            &gate,
-            &StateMask::all(),
-            &[0.0; 25],
-            &mut st,
-            0,
-        ))
-    });
+    bench_fuse(
+        b,
+        &mag_3d_measurement(&Vector3::new(0.2, 0.02, 0.44), &x, 0.01),
+    );
 }
