@@ -249,6 +249,18 @@ impl Decoder {
             }
         };
         let a = origin.arrival_unix_us;
+        // SCALED_IMU, SCALED_IMU2 and SCALED_IMU3 are three types with the same fields.
+        macro_rules! scaled_fields {
+            ($m:expr) => {
+                int_imu(
+                    $m.time_boot_ms,
+                    [$m.xacc, $m.yacc, $m.zacc],
+                    [$m.xgyro, $m.ygyro, $m.zgyro],
+                    [$m.xmag, $m.ymag, $m.zmag],
+                    $m.temperature,
+                )
+            };
+        }
         match msg {
             MavMessage::SYSTEM_TIME(m) => {
                 self.clock.system_time(m.time_unix_usec, m.time_boot_ms, a);
@@ -256,33 +268,15 @@ impl Decoder {
             }
             MavMessage::HIGHRES_IMU(m) => self.highres(&m, name, origin, out),
             MavMessage::SCALED_IMU(m) => {
-                let i = int_imu(
-                    m.time_boot_ms,
-                    [m.xacc, m.yacc, m.zacc],
-                    [m.xgyro, m.ygyro, m.zgyro],
-                    [m.xmag, m.ymag, m.zmag],
-                    m.temperature,
-                );
+                let i = scaled_fields!(m);
                 self.int_imu(0, ImuFamily::Scaled, &i, name, a, out)
             }
             MavMessage::SCALED_IMU2(m) => {
-                let i = int_imu(
-                    m.time_boot_ms,
-                    [m.xacc, m.yacc, m.zacc],
-                    [m.xgyro, m.ygyro, m.zgyro],
-                    [m.xmag, m.ymag, m.zmag],
-                    m.temperature,
-                );
+                let i = scaled_fields!(m);
                 self.int_imu(1, ImuFamily::Scaled, &i, name, a, out)
             }
             MavMessage::SCALED_IMU3(m) => {
-                let i = int_imu(
-                    m.time_boot_ms,
-                    [m.xacc, m.yacc, m.zacc],
-                    [m.xgyro, m.ygyro, m.zgyro],
-                    [m.xmag, m.ymag, m.zmag],
-                    m.temperature,
-                );
+                let i = scaled_fields!(m);
                 self.int_imu(2, ImuFamily::Scaled, &i, name, a, out)
             }
             MavMessage::RAW_IMU(m) => {
