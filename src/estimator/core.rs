@@ -9,8 +9,9 @@ use super::history::{History, PastState};
 use super::predict::{
     CovAccumulator, Discretization, ImuStep, ProcessNoise, integrate_nominal, propagate_covariance,
 };
-use super::state::{Cov, ErrVec, N, Nominal, POS, StateMask, VEL};
+use super::state::{ATT, Cov, ErrVec, MAG_B, MAG_N, N, Nominal, POS, StateMask, VEL};
 use super::update::{AidStatus, Gate, Measurement, Outcome, fuse};
+use super::vibration::VibrationMeter;
 
 #[derive(Debug, Clone)]
 pub struct Core {
@@ -18,8 +19,16 @@ pub struct Core {
     pub p: Cov,
     /// States estimated (true) or frozen (false), by configuration and observability.
     pub static_mask: StateMask,
+    /// While the magnetometer reads a disturbed field, the earth-field and
+    /// body-bias states are consider states for every update: the GPS must
+    /// not "explain" a yaw correction with a bias the disturbance invalidates.
+    pub mag_states_frozen: bool,
     pub floors: [f64; N],
     pub noise: ProcessNoise,
+    /// The configured white-noise densities² (gyro, accel), and the meter
+    /// that raises them to the measured vibration (`None`: fixed).
+    base_white_sq: (f64, f64),
+    pub vibration: Option<VibrationMeter>,
     pub disc: Discretization,
     pub cov_period_s: f64,
     acc: CovAccumulator,
@@ -52,8 +61,11 @@ impl Core {
             x: Nominal::default(),
             p: Cov::zeros(),
             static_mask,
+            mag_states_frozen: false,
             floors,
+            base_white_sq: (noise.qc_diag[ATT], noise.qc_diag[VEL]),
             noise,
+            vibration: None,
             disc,
             cov_period_s,
             acc: CovAccumulator::default(),
@@ -88,6 +100,9 @@ impl Core {
 
     /// Integrate one IMU step (raw measurements; biases removed here).
     pub fn predict(&mut self, time_us: u64, gyro: &Vector3<f64>, accel: &Vector3<f64>, dt_s: f64) {
+        if let Some(v) = &mut self.vibration {
+            v.push(gyro, accel, dt_s);
+        }
         let step = ImuStep {
             omega_ib_b: gyro - self.x.gyro_bias_radps,
             f_b: accel - self.x.accel_bias_mps2,
@@ -102,13 +117,32 @@ impl Core {
         self.time_us = time_us;
         self.history.push(PastState {
             time_us,
+            q_nb: self.x.q_nb,
             vel_ned_mps: self.x.vel_ned_mps,
             pos_ned_m: self.x.pos_ned_m,
         });
     }
 
+    /// The nominal state at `time_us` from the history (clamped to its span),
+    /// or the current state when the history is empty.
+    pub fn state_at(&self, time_us: u64) -> PastState {
+        self.history.at(time_us).unwrap_or(PastState {
+            time_us: self.time_us,
+            q_nb: self.x.q_nb,
+            vel_ned_mps: self.x.vel_ned_mps,
+            pos_ned_m: self.x.pos_ned_m,
+        })
+    }
+
     /// Bring `P` up to the current time (before any update, or any output of `P`).
     pub fn flush_covariance(&mut self) {
+        if let Some(v) = self.vibration.as_ref().filter(|v| v.ready()) {
+            let (qg, qa) = v.densities_sq();
+            for k in 0..3 {
+                self.noise.qc_diag[ATT + k] = self.base_white_sq.0.max(qg);
+                self.noise.qc_diag[VEL + k] = self.base_white_sq.1.max(qa);
+            }
+        }
         propagate_covariance(&mut self.p, &mut self.acc, &self.noise, self.disc);
     }
 
@@ -125,6 +159,11 @@ impl Core {
     ) -> Outcome {
         self.flush_covariance();
         let mut mask = self.static_mask;
+        if self.mag_states_frozen {
+            for i in MAG_N..MAG_B + 3 {
+                mask.0[i] = false;
+            }
+        }
         for &i in extra_frozen {
             mask.0[i] = false;
         }
@@ -148,6 +187,7 @@ impl Core {
         let dpos = dx.fixed_rows::<3>(POS).into_owned();
         let dvel = dx.fixed_rows::<3>(VEL).into_owned();
         self.history.shift(&dpos, &dvel);
+        self.history.rotate(&dx.fixed_rows::<3>(ATT).into_owned());
     }
 
     /// Replace the covariance rows/columns of `[start, start+len)` by a
