@@ -330,6 +330,7 @@ impl Config {
             90.0,
         )?;
         v.float("mag.fuse_rate_hz", m.fuse_rate_hz, 0.1, 1000.0)?;
+        v.float("mag.delay_ms", m.delay_ms, 0.0, 500.0)?;
         v.float(
             "mag.earth_field_random_walk",
             m.earth_field_random_walk,
@@ -367,6 +368,25 @@ impl Config {
         v.float(
             "zupt.accel_norm_tolerance_mps2",
             z.accel_norm_tolerance_mps2,
+            1e-3,
+            10.0,
+        )?;
+        v.float(
+            "imu.vibration_time_constant_s",
+            self.imu.vibration_time_constant_s,
+            0.1,
+            600.0,
+        )?;
+        v.float("zupt.gps_speed_max_mps", z.gps_speed_max_mps, 0.05, 100.0)?;
+        v.float(
+            "zupt.rate_max_aligned_radps",
+            z.rate_max_aligned_radps,
+            1e-4,
+            10.0,
+        )?;
+        v.float(
+            "zupt.horizontal_accel_max_mps2",
+            z.horizontal_accel_max_mps2,
             1e-3,
             10.0,
         )?;

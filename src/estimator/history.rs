@@ -1,19 +1,24 @@
-//! A short history of the nominal state, so that a delayed measurement (GPS)
-//! is compared with the state at its time of validity, not "now".
+//! A short history of the nominal state, so that a delayed measurement (GPS,
+//! and the magnetometer, whose reading is older than the IMU sample it rides
+//! with) is compared with the state at its time of validity, not "now".
 //! Fixed capacity, allocated once: no allocation per IMU sample.
 
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PastState {
     pub time_us: u64,
+    /// Attitude, body FRD → NED.
+    pub q_nb: UnitQuaternion<f64>,
     pub vel_ned_mps: Vector3<f64>,
     pub pos_ned_m: Vector3<f64>,
 }
 
 /// Ring buffer of past states, oldest first. A correction applied to every
 /// stored state (`shift`) is kept as one running offset: entries are stored
-/// minus the offset and read plus it, so `shift` is O(1).
+/// minus the offset and read plus it, so `shift` is O(1). The attitude
+/// offset is a rotation applied on the left, as the filter injects its global
+/// attitude error (`q ← exp(δθ) q`): stored `q = C⁻¹ q_true`, read `C q`.
 #[derive(Debug, Clone)]
 pub struct History {
     buf: Box<[PastState]>,
@@ -21,12 +26,14 @@ pub struct History {
     len: usize,
     offset_pos: Vector3<f64>,
     offset_vel: Vector3<f64>,
+    offset_att: UnitQuaternion<f64>,
 }
 
 impl History {
     pub fn with_capacity(cap: usize) -> History {
         let empty = PastState {
             time_us: 0,
+            q_nb: UnitQuaternion::identity(),
             vel_ned_mps: Vector3::zeros(),
             pos_ned_m: Vector3::zeros(),
         };
@@ -36,6 +43,7 @@ impl History {
             len: 0,
             offset_pos: Vector3::zeros(),
             offset_vel: Vector3::zeros(),
+            offset_att: UnitQuaternion::identity(),
         }
     }
 
@@ -44,6 +52,7 @@ impl History {
         self.head = 0;
         self.offset_pos = Vector3::zeros();
         self.offset_vel = Vector3::zeros();
+        self.offset_att = UnitQuaternion::identity();
     }
 
     pub fn push(&mut self, s: PastState) {
@@ -51,6 +60,7 @@ impl History {
         let idx = (self.head + self.len) % cap;
         self.buf[idx] = PastState {
             time_us: s.time_us,
+            q_nb: self.offset_att.inverse() * s.q_nb,
             vel_ned_mps: s.vel_ned_mps - self.offset_vel,
             pos_ned_m: s.pos_ned_m - self.offset_pos,
         };
@@ -69,6 +79,7 @@ impl History {
     fn corrected(&self, s: &PastState) -> PastState {
         PastState {
             time_us: s.time_us,
+            q_nb: self.offset_att * s.q_nb,
             vel_ned_mps: s.vel_ned_mps + self.offset_vel,
             pos_ned_m: s.pos_ned_m + self.offset_pos,
         }
@@ -79,6 +90,13 @@ impl History {
     pub fn shift(&mut self, dpos: &Vector3<f64>, dvel: &Vector3<f64>) {
         self.offset_pos += dpos;
         self.offset_vel += dvel;
+    }
+
+    /// Apply an attitude correction `δθ` (global, NED) to every stored state.
+    pub fn rotate(&mut self, dtheta: &Vector3<f64>) {
+        if dtheta.norm_squared() > 0.0 {
+            self.offset_att = UnitQuaternion::from_scaled_axis(*dtheta) * self.offset_att;
+        }
     }
 
     /// The state at `time_us`, linearly interpolated; clamped to the stored span.
@@ -114,6 +132,7 @@ impl History {
         };
         Some(self.corrected(&PastState {
             time_us,
+            q_nb: a.q_nb.nlerp(&b.q_nb, w),
             vel_ned_mps: a.vel_ned_mps.lerp(&b.vel_ned_mps, w),
             pos_ned_m: a.pos_ned_m.lerp(&b.pos_ned_m, w),
         }))
@@ -130,6 +149,7 @@ mod tests {
         for i in 0..6u64 {
             h.push(PastState {
                 time_us: i * 10,
+                q_nb: UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1 * i as f64),
                 vel_ned_mps: Vector3::new(i as f64, 0.0, 0.0),
                 pos_ned_m: Vector3::zeros(),
             });
@@ -144,9 +164,38 @@ mod tests {
         assert!((h.at(35).unwrap().pos_ned_m.x - 1.0).abs() < 1e-12);
         h.push(PastState {
             time_us: 60,
+            q_nb: UnitQuaternion::identity(),
             vel_ned_mps: Vector3::new(9.0, 0.0, 0.0),
             pos_ned_m: Vector3::zeros(),
         });
         assert!((h.at(60).unwrap().vel_ned_mps.x - 9.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn attitude_interpolates_and_rotates_with_corrections() {
+        let mut h = History::with_capacity(8);
+        for i in 0..4u64 {
+            h.push(PastState {
+                time_us: i * 10,
+                q_nb: UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1 * i as f64),
+                vel_ned_mps: Vector3::zeros(),
+                pos_ned_m: Vector3::zeros(),
+            });
+        }
+        let yaw = |t| h.at(t).unwrap().q_nb.euler_angles().2;
+        assert!((yaw(15) - 0.15).abs() < 1e-4, "{}", yaw(15));
+        // A yaw correction of 0.01 rad about NED down reaches every stored attitude…
+        h.rotate(&Vector3::new(0.0, 0.0, 0.01));
+        let yaw = |t| h.at(t).unwrap().q_nb.euler_angles().2;
+        assert!((yaw(20) - 0.21).abs() < 1e-12, "{}", yaw(20));
+        // … and a state pushed afterwards is stored as given.
+        let q = UnitQuaternion::from_euler_angles(0.1, 0.0, 0.5);
+        h.push(PastState {
+            time_us: 40,
+            q_nb: q,
+            vel_ned_mps: Vector3::zeros(),
+            pos_ned_m: Vector3::zeros(),
+        });
+        assert!(h.at(40).unwrap().q_nb.angle_to(&q) < 1e-12);
     }
 }

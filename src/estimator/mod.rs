@@ -35,6 +35,7 @@ pub mod predict;
 pub mod rest;
 pub mod state;
 pub mod update;
+pub mod vibration;
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use tracing::{info, warn};
@@ -44,7 +45,7 @@ pub use options::EstimatorOptions;
 
 use self::aid::baro::{BaroAid, pressure_altitude_m};
 use self::aid::gps::{GpsAid, GpsEvent};
-use self::aid::mag::{MagAid, mag_heading};
+use self::aid::mag::{MagAid, heading_bias_sensitivity, mag_heading};
 use self::aid::tilt::TiltAid;
 use self::aid::zero_velocity::ZeroVelocityAid;
 use self::core::Core;
@@ -115,6 +116,9 @@ pub struct Estimator {
     last_baro_alt_m: Option<f64>,
     /// Declination used at alignment (to correct yaw when the location becomes known).
     declination_used_rad: f64,
+    /// Yaw σ right after coarse alignment: what the magnetometer can give at
+    /// rest, limited by the hard-iron bias (see `correlate_heading_with_mag_states`).
+    yaw_floor_std_rad: f64,
     /// Position offset from the start to the local origin (see `Estimate::pos_rel_start_ned_m`).
     start_offset_ned_m: Vector3<f64>,
     static_mask: StateMask,
@@ -163,6 +167,7 @@ impl Estimator {
             last_gps: None,
             last_baro_alt_m: None,
             declination_used_rad: 0.0,
+            yaw_floor_std_rad: 0.0,
             start_offset_ned_m: Vector3::zeros(),
             static_mask: mask,
             unobservable,
@@ -170,11 +175,17 @@ impl Estimator {
             counters: EstimatorCounters::default(),
             last_reset: None,
         };
-        e.mag.model = e.field_at(
-            opts.filter.default_lat_deg,
-            opts.filter.default_lon_deg,
-            opts.filter.default_alt_m,
-        );
+        // With GPS the location is unknown until the first fix: no model
+        // (the field is then not checked against one, the earth-field state
+        // starts from the measured field, and the declination is applied at
+        // the fix). Without GPS the configured location is all there is.
+        if !opts.gps.enabled {
+            e.mag.model = e.field_at(
+                opts.filter.default_lat_deg,
+                opts.filter.default_lon_deg,
+                opts.filter.default_alt_m,
+            );
+        }
         e
     }
 
@@ -247,11 +258,15 @@ impl Estimator {
         self.last_gps = None;
         self.last_baro_alt_m = None;
         self.start_offset_ned_m = Vector3::zeros();
-        self.mag.model = self.field_at(
-            self.opts.filter.default_lat_deg,
-            self.opts.filter.default_lon_deg,
-            self.opts.filter.default_alt_m,
-        );
+        self.mag.model = if self.opts.gps.enabled {
+            None
+        } else {
+            self.field_at(
+                self.opts.filter.default_lat_deg,
+                self.opts.filter.default_lon_deg,
+                self.opts.filter.default_alt_m,
+            )
+        };
         self.bump_reset_counter();
         self.counters.resets += 1;
         self.last_reset = Some(reason);
@@ -313,7 +328,9 @@ impl Estimator {
         }
         self.last_imu = Some(*s);
         self.rest.push(s.time_us, s.gyro_radps, s.accel_mps2);
-        let at_rest = self.rest.at_rest(self.core.gravity_mps2());
+        let at_rest = self.rest.at_rest(self.core.gravity_mps2())
+            && !self.gps_says_moving(s.time_us)
+            && !self.attitude_says_moving();
 
         if self.mode == NavMode::Waiting {
             self.try_initialize(s, at_rest);
@@ -338,6 +355,39 @@ impl Estimator {
         }
         self.counters.estimates += 1;
         Some(self.estimate(s))
+    }
+
+    /// A recent (≤ 1 s) 3-D fix with a valid velocity faster than
+    /// `zupt.gps_speed_max_mps` vetoes the IMU's rest detector.
+    fn gps_says_moving(&self, time_us: u64) -> bool {
+        let Some(g) = &self.last_gps else {
+            return false;
+        };
+        self.opts.gps.enabled
+            && g.vel_valid
+            && g.fix_type >= 3
+            && time_us.saturating_sub(g.time_us) < 1_000_000
+            && g.vel_n_mps.hypot(g.vel_e_mps) > self.opts.zupt.gps_speed_max_mps
+    }
+
+    /// Once aligned, the estimate sharpens the IMU's rest test: the window's
+    /// bias-corrected rate must be below `zupt.rate_max_aligned_radps`, and its
+    /// bias-corrected specific force, rotated to NED, must have a horizontal
+    /// part below `zupt.horizontal_accel_max_mps2`. The raw test must allow
+    /// for the whole turn-on gyro bias (1 °/s) and only sees |f|, so a slow
+    /// pitch-up or a 2 m/s² take-off roll would otherwise pass as rest, and
+    /// the zero-rate update would corrupt the gyro bias with the rotation.
+    fn attitude_says_moving(&self) -> bool {
+        if self.mode == NavMode::Waiting {
+            return false;
+        }
+        let Some(st) = self.rest.stats() else {
+            return false;
+        };
+        let z = &self.opts.zupt;
+        let rate = st.mean_gyro - self.core.x.gyro_bias_radps;
+        let f_n = self.core.x.q_nb * (st.mean_accel - self.core.x.accel_bias_mps2);
+        rate.norm() > z.rate_max_aligned_radps || f_n.xy().norm() > z.horizontal_accel_max_mps2
     }
 
     /// Zero-velocity / zero-rate / tilt updates when the IMU says quiet.
@@ -367,8 +417,15 @@ impl Estimator {
                 let elapsed = time_us.saturating_sub(started) as f64 * 1e-6;
                 let std = self.att_std_rpy();
                 let tilt_ok = std.x.max(std.y) <= self.opts.align.tilt_std_deg.to_radians();
-                let yaw_ok =
-                    std.z <= self.opts.align.yaw_std_deg.to_radians() || !self.opts.mag.enabled;
+                // At rest the heading comes from the magnetometer at once, as
+                // good as the hard-iron bias allows; waiting cannot improve it.
+                let yaw_limit = self
+                    .opts
+                    .align
+                    .yaw_std_deg
+                    .to_radians()
+                    .max(1.01 * self.yaw_floor_std_rad);
+                let yaw_ok = std.z <= yaw_limit || !self.opts.mag.enabled;
                 let done = elapsed >= self.opts.align.min_fine_s && tilt_ok && yaw_ok;
                 if done || !at_rest {
                     self.mode = if gps_ok {
@@ -464,6 +521,7 @@ impl Estimator {
         let n = stats.n as f64;
         let bg_std = (stats.gyro_std / n.sqrt()).max(0.02 * o.imu.gyro_turn_on_bias_max / 3.0);
         self.init_covariance(tilt_std, yaw_std, 0.05, 1.0, bg_std);
+        self.correlate_heading_with_mag_states(roll, pitch, tilt_std);
         self.core.history.clear();
         self.mode = NavMode::Aligning;
         self.align_started_us = Some(time_us);
@@ -494,6 +552,7 @@ impl Estimator {
         let course = vel_e.atan2(vel_n);
         let speed = vel_n.hypot(vel_e);
         let declination = self.mag.declination_rad();
+        let yaw_from_mag = self.opts.mag.enabled && self.last_mag.is_some();
         let (yaw, yaw_std) = match (self.opts.mag.enabled, self.last_mag) {
             (true, Some(m)) => (
                 mag_heading(&m.field_gauss, roll, pitch, declination),
@@ -522,6 +581,9 @@ impl Estimator {
             None => (10.0, 2.0),
         };
         self.init_covariance(tilt_std, yaw_std, svel, sh, bg_std);
+        if yaw_from_mag {
+            self.correlate_heading_with_mag_states(roll, pitch, tilt_std);
+        }
         self.core.history.clear();
         self.core.time_us = s.time_us;
         if let Some(g) = gps {
@@ -538,6 +600,49 @@ impl Estimator {
             yaw_deg = yaw.to_degrees(),
             "air start (no rest seen): initialized from GPS velocity and the magnetometer"
         );
+    }
+
+    /// A heading from the magnetometer, taken with zero bias, is wrong by the
+    /// bias it ignored and the error of the field model's declination:
+    /// `δψ = J_b δb_m + J_n δm_n` (`J_b` from [`heading_bias_sensitivity`],
+    /// `J_n` the declination gradient of `m_n`). Give `P` that structure —
+    /// `P_ψψ = J_b P_b J_bᵀ + J_n P_n J_nᵀ + σ_w² + (σ_tilt tan I)²`,
+    /// `P_ψb = J_b P_b`, `P_ψn = J_n P_n` — so that the later field
+    /// measurements, which carry the same bias, are not counted as
+    /// independent heading information (with a 0.02 G bias σ across a
+    /// 0.24 G horizontal field the heading is known to ≈ 5°, not better).
+    fn correlate_heading_with_mag_states(&mut self, roll: f64, pitch: f64, tilt_std: f64) {
+        let Some(m) = self.last_mag else {
+            return;
+        };
+        let o = &self.opts.mag;
+        let j_b = heading_bias_sensitivity(&m.field_gauss, roll, pitch);
+        let n = self.core.x.mag_earth_ned_gauss;
+        let h2 = (n.x * n.x + n.y * n.y).max(1e-12);
+        let j_n = Vector3::new(-n.y, n.x, 0.0) / h2;
+        let var_b = o.initial_bias_std_gauss.powi(2);
+        let var_n = o.initial_earth_field_std_gauss.powi(2);
+        let level = nalgebra::Rotation3::from_euler_angles(roll, pitch, 0.0) * m.field_gauss;
+        let tan_incl = level.z.abs() / level.xy().norm().max(1e-6);
+        let var_w = (o.noise_gauss.powi(2) * h2.recip()).min(1.0);
+        let var_yaw = j_b.norm_squared() * var_b
+            + j_n.norm_squared() * var_n
+            + var_w
+            + (tilt_std * tan_incl).powi(2);
+        let p = &mut self.core.p;
+        let z = ATT + 2;
+        for i in 0..N {
+            p[(z, i)] = 0.0;
+            p[(i, z)] = 0.0;
+        }
+        p[(z, z)] = var_yaw.min(std::f64::consts::PI.powi(2));
+        self.yaw_floor_std_rad = p[(z, z)].sqrt();
+        for k in 0..3 {
+            p[(z, MAG_B + k)] = j_b[k] * var_b;
+            p[(MAG_B + k, z)] = j_b[k] * var_b;
+            p[(z, MAG_N + k)] = j_n[k] * var_n;
+            p[(MAG_N + k, z)] = j_n[k] * var_n;
+        }
     }
 
     fn init_mag_states(&mut self, q: &UnitQuaternion<f64>) {
@@ -826,7 +931,7 @@ fn new_core(o: &EstimatorOptions, mask: StateMask) -> Core {
     } else {
         Discretization::FirstOrder
     };
-    Core::new(
+    let mut core = Core::new(
         process_noise(o),
         disc,
         f.covariance_period_ms * 1e-3,
@@ -834,5 +939,11 @@ fn new_core(o: &EstimatorOptions, mask: StateMask) -> Core {
         mask,
         f.default_lat_deg.to_radians(),
         f.default_alt_m,
-    )
+    );
+    if o.imu.vibration_adaptive {
+        core.vibration = Some(vibration::VibrationMeter::new(
+            o.imu.vibration_time_constant_s,
+        ));
+    }
+    core
 }

@@ -24,6 +24,11 @@ pub struct ImuOptions {
     pub gyro_bias_random_walk: f64,
     /// Accelerometer bias random walk, m/s²/√s.
     pub accel_bias_random_walk: f64,
+    /// Raise the white-noise densities to the vibration measured in flight
+    /// (`estimator::vibration`); the configured densities are the floor.
+    pub vibration_adaptive: bool,
+    /// Averaging time of the vibration measurement, s.
+    pub vibration_time_constant_s: f64,
     /// Largest gyro turn-on bias, rad/s; the initial bias σ is a third of it.
     pub gyro_turn_on_bias_max: f64,
     /// Largest accelerometer turn-on bias, m/s²; the initial bias σ is a third of it.
@@ -107,6 +112,10 @@ pub struct MagOptions {
     pub inclination_tolerance_deg: f64,
     /// Fuse at most at this rate (samples in between are averaged), Hz.
     pub fuse_rate_hz: f64,
+    /// How much older the field reading is than the timestamp it arrives
+    /// with (ArduPilot's HIGHRES_IMU carries the latest 10 Hz compass
+    /// reading, ≈ 45 ms old), ms: fused against the attitude of that time.
+    pub delay_ms: f64,
     /// Random walk of the earth-field and body-bias states, gauss/√s.
     pub earth_field_random_walk: f64,
     pub bias_random_walk: f64,
@@ -132,6 +141,14 @@ pub struct ZuptOptions {
     pub accel_std_max_mps2: f64,
     /// |mean specific force| must be within this of gravity, m/s².
     pub accel_norm_tolerance_mps2: f64,
+    /// Not at rest while a recent 3-D GPS fix reports a horizontal speed
+    /// above this, m/s: a smooth take-off roll looks like rest to the IMU
+    /// (0.9 m/s² forward changes |f| by only 0.04 m/s²).
+    pub gps_speed_max_mps: f64,
+    /// Once the attitude and biases are estimated: largest bias-corrected
+    /// rate, rad/s, and horizontal specific force in NED, m/s², still at rest.
+    pub rate_max_aligned_radps: f64,
+    pub horizontal_accel_max_mps2: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -210,14 +210,7 @@ impl GpsAid {
         };
         let z = frame.to_ned(&fix);
         let t_valid = self.validity_us(s);
-        let past = core
-            .history
-            .at(t_valid)
-            .unwrap_or(crate::estimator::history::PastState {
-                time_us: core.time_us,
-                vel_ned_mps: core.x.vel_ned_mps,
-                pos_ned_m: core.x.pos_ned_m,
-            });
+        let past = core.state_at(t_valid);
         let (sh, sv, svel) = self.sigmas(s);
         let predicted = predict_gps_position(&past.pos_ned_m, &core.x);
         // The correlated part of the error is carried by the GPS error
@@ -234,7 +227,7 @@ impl GpsAid {
             core.fuse(&m, &self.gate, &[], &mut self.pos, s.time_us)
         };
         let vel_outcome = if s.vel_valid {
-            let past = core.history.at(t_valid).unwrap_or(past);
+            let past = core.state_at(t_valid);
             let m = gps_velocity_measurement(
                 &Vector2::new(s.vel_n_mps, s.vel_e_mps),
                 &past.vel_ned_mps,

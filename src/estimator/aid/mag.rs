@@ -4,7 +4,10 @@
 //! notes' "large natural or parasitic fluctuations"), so that a disturbance
 //! cannot tilt the attitude or corrupt the field states.
 //!
-//! Samples are averaged down to `fuse_rate_hz` before fusion.
+//! Samples are averaged down to `fuse_rate_hz` before fusion. The mean is
+//! valid at the mean of its sample times less `delay_ms`, and it is compared
+//! with the attitude of that time from the state history: during a 30 °/s
+//! turn a reading 50 ms old is 1.5° behind the current heading.
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
@@ -38,21 +41,6 @@ pub fn mag_3d_measurement(m_b: &Vector3<f64>, x: &Nominal, sigma_gauss: f64) -> 
     }
 }
 
-/// Yaw of `q_nb` (ZYX Euler), rad.
-pub fn yaw_of(x: &Nominal) -> f64 {
-    let r = x.q_nb.to_rotation_matrix();
-    r[(1, 0)].atan2(r[(0, 0)])
-}
-
-/// `∂ψ/∂δθ` for ψ = atan2(R₁₀, R₀₀) under the global error `R ← (I+[δθ]×)R`:
-/// `[−R₀₀R₂₀, −R₁₀R₂₀, R₀₀² + R₁₀²] / (R₀₀² + R₁₀²)`.
-pub fn yaw_jacobian(x: &Nominal) -> Vector3<f64> {
-    let r = x.q_nb.to_rotation_matrix();
-    let (r00, r10, r20) = (r[(0, 0)], r[(1, 0)], r[(2, 0)]);
-    let d = r00 * r00 + r10 * r10;
-    Vector3::new(-r00 * r20, -r10 * r20, d) / d
-}
-
 /// Heading measured by the magnetometer: level the bias-corrected field with
 /// the estimated roll and pitch, `ψ = D − atan2(m_level,y, m_level,x)`.
 pub fn mag_heading(
@@ -65,25 +53,73 @@ pub fn mag_heading(
     wrap_pi(declination_rad - level.y.atan2(level.x))
 }
 
-/// Heading-only innovation and Jacobian (on the attitude only).
+/// Angle of the horizontal part of a NED vector from north, and its gradient
+/// `[−v_y, v_x, 0] / (v_x² + v_y²)`.
+fn horizontal_angle(v: &Vector3<f64>) -> (f64, Vector3<f64>) {
+    let h2 = (v.x * v.x + v.y * v.y).max(1e-12);
+    (v.y.atan2(v.x), Vector3::new(-v.y, v.x, 0.0) / h2)
+}
+
+/// Heading disagreement of the measured field with magnetic north: the
+/// horizontal angle of `R_nb (m_b − b_m)` less the declination. Zero when the
+/// attitude and bias are right; the heading-only measurement is `0 = f(x) + w`.
+/// The declination is the model's (WMM or configured), not the earth-field
+/// state: a disturbed field must not be compared with a state that earlier
+/// disturbed samples may have moved.
+pub fn heading_disagreement(m_b: &Vector3<f64>, x: &Nominal, declination_rad: f64) -> f64 {
+    let v = x.q_nb * (m_b - x.mag_bias_body_gauss);
+    wrap_pi(horizontal_angle(&v).0 - declination_rad)
+}
+
+/// Heading-only measurement (disturbed field): innovation `−f(x̂)` and the
+/// full Jacobian of [`heading_disagreement`]. With `v = R̂ (m_b − b̂)` and `a(v)`
+/// the angle gradient: `H_θ = −a(v)ᵀ [v]×` (the global error rotates `v`; its
+/// yaw column is 1). The caller keeps tilt out of the gain, so a disturbance
+/// can only move the heading. The field is disturbed here, so the bias and
+/// earth-field states are not trusted either (they are frozen, and not in
+/// `H`): the fixes count as independent, with `heading_noise_deg` (10°).
 pub fn mag_heading_measurement(
     m_b: &Vector3<f64>,
     x: &Nominal,
     declination_rad: f64,
     sigma_rad: f64,
 ) -> Measurement<1> {
-    let (roll, pitch, _) = x.q_nb.euler_angles();
-    let psi_m = mag_heading(&(m_b - x.mag_bias_body_gauss), roll, pitch, declination_rad);
+    let r = x.q_nb.to_rotation_matrix().into_inner();
+    let v = r * (m_b - x.mag_bias_body_gauss);
+    let (_, a_v) = horizontal_angle(&v);
+    let h_att = -(a_v.transpose() * skew(&v));
     let mut h = SMatrix::<f64, 1, N>::zeros();
-    let j = yaw_jacobian(x);
     for k in 0..3 {
-        h[(0, ATT + k)] = j[k];
+        h[(0, ATT + k)] = h_att[k];
     }
     Measurement {
-        innovation: SVector::<f64, 1>::new(wrap_pi(psi_m - yaw_of(x))),
+        innovation: SVector::<f64, 1>::new(-heading_disagreement(m_b, x, declination_rad)),
         h,
         r: SMatrix::<f64, 1, 1>::new(sigma_rad * sigma_rad),
     }
+}
+
+/// States kept out of the heading-only gain: tilt, earth field, body bias.
+pub const HEADING_CONSIDER: [usize; 8] = [
+    ATT,
+    ATT + 1,
+    MAG_N,
+    MAG_N + 1,
+    MAG_N + 2,
+    MAG_B,
+    MAG_B + 1,
+    MAG_B + 2,
+];
+
+/// Sensitivity of the levelled magnetic heading [`mag_heading`] to the body
+/// bias `b_m` (the heading is computed with `b_m = 0` at alignment, so its
+/// error is `J_b δb_m`): with `l = R_rp (m − b)`, `ψ = D − atan2(l_y, l_x)`,
+/// `J_b = [−l_y, l_x, 0] R_rp / (l_x² + l_y²)`.
+pub fn heading_bias_sensitivity(m_b: &Vector3<f64>, roll: f64, pitch: f64) -> Vector3<f64> {
+    let r_rp = nalgebra::Rotation3::from_euler_angles(roll, pitch, 0.0).into_inner();
+    let l = r_rp * m_b;
+    let h2 = (l.x * l.x + l.y * l.y).max(1e-12);
+    (Vector3::new(-l.y, l.x, 0.0).transpose() * r_rp / h2).transpose()
 }
 
 /// Is the measured field consistent with the model (norm and inclination)?
@@ -108,6 +144,8 @@ pub struct MagAid {
     pub model: Option<EarthField>,
     /// Running mean of the samples since the last fusion.
     sum: Vector3<f64>,
+    /// Sum of the sample times relative to the window start, µs.
+    sum_dt_us: u64,
     count: u32,
     window_start_us: Option<u64>,
 }
@@ -122,6 +160,7 @@ impl MagAid {
             gate: Gate::from_sigma(opts.gate_sigma),
             model: None,
             sum: Vector3::zeros(),
+            sum_dt_us: 0,
             count: 0,
             window_start_us: None,
         }
@@ -137,6 +176,7 @@ impl MagAid {
 
     pub fn clear(&mut self) {
         self.sum = Vector3::zeros();
+        self.sum_dt_us = 0;
         self.count = 0;
         self.window_start_us = None;
     }
@@ -148,18 +188,32 @@ impl MagAid {
         }
         let start = *self.window_start_us.get_or_insert(s.time_us);
         self.sum += s.field_gauss;
+        self.sum_dt_us += s.time_us.saturating_sub(start);
         self.count += 1;
         let period_us = (1e6 / self.opts.fuse_rate_hz) as u64;
         if s.time_us.saturating_sub(start) + period_us / 2 < period_us {
             return None;
         }
         let mean = self.sum / self.count as f64;
+        let mean_time_us = start + self.sum_dt_us / self.count as u64;
+        let valid_us = mean_time_us.saturating_sub((self.opts.delay_ms * 1e3) as u64);
         self.clear();
-        Some(self.fuse(core, &mean, s.time_us))
+        Some(self.fuse(core, &mean, valid_us, s.time_us))
     }
 
-    fn fuse(&mut self, core: &mut Core, m_b: &Vector3<f64>, time_us: u64) -> Outcome {
-        let m_n_measured = core.x.q_nb * (m_b - core.x.mag_bias_body_gauss);
+    /// Fuse the field `m_b`, valid at `valid_us`, received at `time_us`.
+    fn fuse(
+        &mut self,
+        core: &mut Core,
+        m_b: &Vector3<f64>,
+        valid_us: u64,
+        time_us: u64,
+    ) -> Outcome {
+        // The delayed-measurement approximation (as for GPS): innovation and
+        // Jacobian at the attitude of the time of validity, correction now.
+        let mut x = core.x;
+        x.q_nb = core.state_at(valid_us).q_nb;
+        let m_n_measured = x.q_nb * (m_b - x.mag_bias_body_gauss);
         let consistent = match &self.model {
             Some(model) => field_consistent(&m_n_measured, model, &self.opts),
             None => true,
@@ -172,13 +226,20 @@ impl MagAid {
         if !consistent {
             self.disturbed += 1;
         }
+        core.mag_states_frozen = !use_3d;
         if use_3d {
-            let m = mag_3d_measurement(m_b, &core.x, self.opts.noise_gauss);
+            let m = mag_3d_measurement(m_b, &x, self.opts.noise_gauss);
             core.fuse(&m, &self.gate, &[], &mut self.status_3d, time_us)
         } else {
             let sigma = self.opts.heading_noise_deg.to_radians();
-            let m = mag_heading_measurement(m_b, &core.x, self.declination_rad(), sigma);
-            core.fuse(&m, &self.gate, &[], &mut self.status_heading, time_us)
+            let m = mag_heading_measurement(m_b, &x, self.declination_rad(), sigma);
+            core.fuse(
+                &m,
+                &self.gate,
+                &HEADING_CONSIDER,
+                &mut self.status_heading,
+                time_us,
+            )
         }
     }
 }
@@ -198,13 +259,68 @@ mod tests {
     #[test]
     fn heading_jacobian_matches_finite_differences() {
         let x = generic_state();
-        let m = mag_heading_measurement(&Vector3::new(0.1, 0.2, 0.3), &x, 0.05, 0.1);
-        // The heading measurement's H is the Jacobian of the predicted yaw.
-        let mut h = m.h;
-        for i in 3..N {
-            h[(0, i)] = 0.0;
+        let m_b = Vector3::new(0.1, 0.2, 0.3);
+        let m = mag_heading_measurement(&m_b, &x, 0.2, 0.1);
+        // H covers the attitude only (the bias is not trusted in a disturbed
+        // field): differentiate with the bias held at its nominal value.
+        let b0 = x.mag_bias_body_gauss;
+        let f = |y: &Nominal| {
+            let mut y = *y;
+            y.mag_bias_body_gauss = b0;
+            SVector::<f64, 1>::new(heading_disagreement(&m_b, &y, 0.2))
+        };
+        check(&x, f, &m.h, 1e-5);
+        // A pure yaw error moves the disagreement one for one.
+        assert!((m.h[(0, ATT + 2)] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn heading_bias_sensitivity_matches_finite_differences() {
+        let m_b = Vector3::new(0.15, -0.08, 0.45);
+        let (roll, pitch) = (0.05, -0.03);
+        let j = heading_bias_sensitivity(&m_b, roll, pitch);
+        for k in 0..3 {
+            let mut d = Vector3::zeros();
+            d[k] = 1e-6;
+            let fd = (mag_heading(&(m_b - d), roll, pitch, 0.0)
+                - mag_heading(&(m_b + d), roll, pitch, 0.0))
+                / 2e-6;
+            // mag_heading(m − b) differentiated in b.
+            assert!((fd - j[k]).abs() < 1e-6, "axis {k}: {fd} vs {}", j[k]);
         }
-        check(&x, |x| SVector::<f64, 1>::new(yaw_of(x)), &h, 1e-5);
+    }
+
+    #[test]
+    fn heading_fixes_move_only_the_heading() {
+        use crate::estimator::state::{Cov, StateMask};
+        use crate::estimator::update::fuse;
+        let mut x = generic_state();
+        x.mag_bias_body_gauss = Vector3::zeros();
+        // The field reads 3° more heading than the state.
+        let m_b = (nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, -3f64.to_radians())
+            * x.q_nb)
+            .inverse_transform_vector(&Vector3::new(0.22, 0.0, -0.52));
+        let mut p = Cov::identity() * 1e-4;
+        p[(ATT + 2, ATT + 2)] = 20f64.to_radians().powi(2);
+        let mut mask = StateMask([true; N]);
+        for i in HEADING_CONSIDER {
+            mask.0[i] = false;
+        }
+        let mut st = AidStatus::new("t");
+        let m = mag_heading_measurement(&m_b, &x, 0.0, 10f64.to_radians());
+        let (_, dx) = fuse(
+            &mut p,
+            &m,
+            &Gate::from_sigma(5.0),
+            &mask,
+            &[0.0; N],
+            &mut st,
+            0,
+        );
+        assert!(dx[ATT + 2] < 0.0, "{}", dx[ATT + 2]);
+        for i in HEADING_CONSIDER {
+            assert_eq!(dx[i], 0.0, "state {i} moved");
+        }
     }
 
     #[test]
