@@ -377,6 +377,12 @@ impl Config {
             0.1,
             600.0,
         )?;
+        v.float(
+            "filter.reanchor_distance_m",
+            self.filter.reanchor_distance_m,
+            0.0,
+            1.0e7,
+        )?;
         v.float("zupt.gps_speed_max_mps", z.gps_speed_max_mps, 0.05, 100.0)?;
         v.float(
             "zupt.rate_max_aligned_radps",

@@ -133,3 +133,72 @@ fn every_scripted_fault_gets_the_expected_response() {
     let text = std::fs::read_to_string(&est).unwrap();
     assert!(!text.contains("NaN") && !text.contains("inf"));
 }
+
+#[test]
+fn reanchoring_keeps_the_estimate_continuous_and_accurate() {
+    // The cruise flies up to 1.2 km from its start: with the origin moved
+    // every 300 m it re-anchors several times (7); lat/lon must not jump, the reset
+    // counter must count each move, and the accuracy must match the run that
+    // never re-anchors.
+    let dir = tempfile::tempdir().unwrap();
+    let tlog = dir.path().join("f.tlog");
+    let truth = dir.path().join("truth.csv");
+    record(
+        &Scenario::load("cruise").unwrap(),
+        Flavour::Px4,
+        &tlog,
+        &truth,
+    )
+    .unwrap();
+    let score = |reanchor_m: f64, name: &str| {
+        let mut cfg = Config::embedded_default();
+        cfg.filter.reanchor_distance_m = reanchor_m;
+        let est = dir.path().join(name);
+        run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
+        let r = score_csv_with(&est, &truth, &ScoreOptions::default()).unwrap();
+        (r, std::fs::read_to_string(est).unwrap())
+    };
+    let (fixed, _) = score(0.0, "fixed.csv");
+    let (moving, csv) = score(300.0, "moving.csv");
+    println!("fixed origin:\n{fixed}\nre-anchored:\n{moving}");
+    assert!((moving.tilt_rms_deg - fixed.tilt_rms_deg).abs() < 0.05);
+    assert!((moving.pos_h_rms_m - fixed.pos_h_rms_m).abs() < 0.1);
+    assert!(moving.vel_rms_mps < 0.1, "vel {}", moving.vel_rms_mps);
+    // Walk the CSV: lat/lon steps stay below 25 m/s × the sample interval
+    // (+1 m), and the reset counter moves at least 3 times.
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let (ci_t, ci_lat, ci_lon, ci_rc) = (
+        col("time_usec"),
+        col("lat_deg"),
+        col("lon_deg"),
+        col("reset_counter"),
+    );
+    let mut prev: Option<(f64, f64, f64, String)> = None;
+    let mut counter_moves = 0;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[ci_lat].is_empty() {
+            continue;
+        }
+        let t = f[ci_t].parse::<f64>().unwrap() * 1e-6;
+        let lat = f[ci_lat].parse::<f64>().unwrap();
+        let lon = f[ci_lon].parse::<f64>().unwrap();
+        if let Some((pt, plat, plon, prc)) = &prev {
+            let dn = (lat - plat).to_radians() * 6.371e6;
+            let de = (lon - plon).to_radians() * 6.371e6 * lat.to_radians().cos();
+            assert!(
+                dn.hypot(de) < 25.0 * (t - pt) + 1.0,
+                "position jumped {} m at {t} s",
+                dn.hypot(de)
+            );
+            counter_moves += (*prc != f[ci_rc]) as u32;
+        }
+        prev = Some((t, lat, lon, f[ci_rc].to_string()));
+    }
+    assert!(
+        counter_moves >= 3,
+        "reset counter moved {counter_moves} times"
+    );
+}

@@ -129,6 +129,11 @@ impl LocalFrame {
         self.r_en * (g.to_ecef() - self.origin_ecef)
     }
 
+    /// Rotation from this frame's NED axes to `other`'s.
+    pub fn rot_to(&self, other: &LocalFrame) -> Matrix3<f64> {
+        other.r_en * self.r_en.transpose()
+    }
+
     /// Local NED, m → geodetic.
     pub fn to_geodetic(&self, ned: &Vector3<f64>) -> Geodetic {
         Geodetic::from_ecef(&(self.origin_ecef + self.r_en.transpose() * ned))
@@ -138,6 +143,22 @@ impl LocalFrame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frames_50_km_apart_tilt_by_distance_over_radius() {
+        let a = LocalFrame::new(Geodetic::from_deg(45.0, 7.0, 300.0));
+        let far = a.to_geodetic(&Vector3::new(50_000.0, 0.0, 0.0));
+        let b = LocalFrame::new(far);
+        let c = a.rot_to(&b);
+        // Down at b, seen in a's axes, leans towards +north by ≈ 50 km / 6371 km.
+        let down_b_in_a = c.transpose() * Vector3::z();
+        let lean = down_b_in_a.x.atan2(down_b_in_a.z);
+        assert!((lean.abs() - 50_000.0 / 6.371e6).abs() < 5e-5, "{lean}");
+        // The same ECEF point seen from both frames agrees through the rotation.
+        let p_a = Vector3::new(50_100.0, 20.0, -10.0);
+        let p_b = b.to_ned(&a.to_geodetic(&p_a));
+        assert!((p_b - c * (p_a - a.to_ned(&far))).norm() < 1e-6);
+    }
 
     #[test]
     fn normal_gravity_matches_published_values() {

@@ -99,6 +99,26 @@ impl History {
         }
     }
 
+    /// Re-express every stored state in a new frame: `p ← C (p − p₀)`,
+    /// `v ← C v`, `q ← C q` (the origin moved to `p₀`, axes rotated by `C`).
+    /// O(n), once per re-anchoring.
+    pub fn reframe(&mut self, c: &nalgebra::Rotation3<f64>, p0: &Vector3<f64>) {
+        let cq = UnitQuaternion::from_rotation_matrix(c);
+        for i in 0..self.len {
+            let idx = (self.head + i) % self.buf.len();
+            let s = self.corrected(&self.buf[idx]);
+            self.buf[idx] = PastState {
+                time_us: s.time_us,
+                q_nb: cq * s.q_nb,
+                vel_ned_mps: c * s.vel_ned_mps,
+                pos_ned_m: c * (s.pos_ned_m - p0),
+            };
+        }
+        self.offset_pos = Vector3::zeros();
+        self.offset_vel = Vector3::zeros();
+        self.offset_att = UnitQuaternion::identity();
+    }
+
     /// The state at `time_us`, linearly interpolated; clamped to the stored span.
     pub fn at(&self, time_us: u64) -> Option<PastState> {
         if self.len == 0 {

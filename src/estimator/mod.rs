@@ -74,6 +74,8 @@ pub struct EstimatorCounters {
     pub nonfinite_inputs: u64,
     pub resets: u64,
     pub estimates: u64,
+    /// Local-origin moves on long flights (`filter.reanchor_distance_m`).
+    pub reanchors: u64,
 }
 
 /// Why the estimator was reset.
@@ -809,11 +811,54 @@ impl Estimator {
                 if let Some(frame) = self.core.frame {
                     let here = frame.to_geodetic(&self.core.x.pos_ned_m);
                     self.core.set_location(here.lat_rad, here.alt_m);
+                    let far = self.opts.filter.reanchor_distance_m;
+                    if far > 0.0 && self.core.x.pos_ned_m.xy().norm() > far {
+                        self.reanchor(frame, here);
+                    }
                 }
             }
             GpsEvent::NotReady => {}
         }
         None
+    }
+
+    /// Move the local origin to the vehicle (`here`), so that the frame's
+    /// axes stay the local NED ones on long flights. Every NED-resolved
+    /// quantity is rotated by `C = R_en,new R_en,oldᵀ` — attitude, velocity,
+    /// earth field, GPS error, the history — position becomes relative to
+    /// the new origin, and `P ← T P Tᵀ` with `T` = C on those blocks. The
+    /// local position jumps, so the reset counter moves (ODOMETRY consumers
+    /// see a position reset); latitude/longitude are continuous.
+    fn reanchor(&mut self, old: LocalFrame, here: Geodetic) {
+        let new = LocalFrame::new(here);
+        let c = Rotation3::from_matrix_unchecked(old.rot_to(&new));
+        let cm = c.into_inner();
+        let cq = UnitQuaternion::from_rotation_matrix(&c);
+        let p0 = self.core.x.pos_ned_m;
+        self.core.flush_covariance();
+        let x = &mut self.core.x;
+        x.q_nb = cq * x.q_nb;
+        x.vel_ned_mps = cm * x.vel_ned_mps;
+        x.pos_ned_m = Vector3::zeros();
+        x.mag_earth_ned_gauss = cm * x.mag_earth_ned_gauss;
+        x.gps_err_ned_m = cm * x.gps_err_ned_m;
+        let mut t = Cov::identity();
+        for b in [ATT, VEL, POS, MAG_N, GPS_ERR] {
+            t.fixed_view_mut::<3, 3>(b, b).copy_from(&cm);
+        }
+        self.core.p = t * self.core.p * t.transpose();
+        self.core.history.reframe(&c, &p0);
+        self.start_offset_ned_m = cm * (self.start_offset_ned_m + p0);
+        self.core.frame = Some(new);
+        self.core.alt_ref_m = Some(here.alt_m);
+        self.core.set_location(here.lat_rad, here.alt_m);
+        self.counters.reanchors += 1;
+        self.bump_reset_counter();
+        info!(
+            lat_deg = here.lat_rad.to_degrees(),
+            lon_deg = here.lon_rad.to_degrees(),
+            "local origin moved to the vehicle (re-anchored)"
+        );
     }
 
     fn att_std_rpy(&self) -> Vector3<f64> {

@@ -193,6 +193,10 @@ pub struct FilterOptions {
     pub min_att_std_deg: f64,
     pub min_vel_std_mps: f64,
     pub min_pos_std_m: f64,
+    /// Move the local NED origin to the vehicle once it is this far from it
+    /// (horizontally), m: the origin's NED axes tilt from the local vertical
+    /// by distance / earth radius (0.05° per 5 km); 0 = never.
+    pub reanchor_distance_m: f64,
 }
 
 /// All estimator options.
