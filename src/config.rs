@@ -371,6 +371,7 @@ impl Config {
             1e-3,
             10.0,
         )?;
+        v.float("imu.lag_ms", self.imu.lag_ms, 0.0, 200.0)?;
         v.float(
             "imu.vibration_time_constant_s",
             self.imu.vibration_time_constant_s,

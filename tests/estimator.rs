@@ -206,3 +206,38 @@ fn imu_gap_longer_than_a_second_resets_and_counts() {
     assert_eq!(est.counters.resets, 1);
     assert!(out.iter().any(|e| e.reset_counter > out[0].reset_counter));
 }
+
+#[test]
+fn imu_lag_predicts_the_output_forward_by_rate_times_lag() {
+    // After a static start, the gyro reports a 0.5 rad/s yaw rate for the
+    // last 0.2 s. With `imu.lag_ms = 20` the estimate's heading leads the
+    // lag-free one by ω τ = 0.01 rad (the aiding delays shrink by τ too,
+    // which at rest changes almost nothing).
+    let st = zurich_static();
+    let mut samples = static_stream(&st, 30.0, 11);
+    let rate = 0.5;
+    let t_turn = 29_800_000;
+    for s in samples.iter_mut() {
+        if let Sample::Imu(i) = s
+            && i.time_us > t_turn
+        {
+            i.gyro_radps += st
+                .q_nb
+                .inverse_transform_vector(&Vector3::new(0.0, 0.0, rate));
+        }
+    }
+    let last_yaw = |lag_ms: f64| {
+        let mut cfg = Config::embedded_default();
+        cfg.imu.lag_ms = lag_ms;
+        let mut est = Estimator::new(&cfg.estimator_options());
+        let mut last = None;
+        for s in &samples {
+            if let Some(e) = est.process(s) {
+                last = Some(e);
+            }
+        }
+        last.unwrap().q_nb.euler_angles().2
+    };
+    let lead = last_yaw(20.0) - last_yaw(0.0);
+    assert!((lead - rate * 0.02).abs() < 1e-3, "lead {lead} rad");
+}

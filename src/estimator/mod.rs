@@ -118,6 +118,8 @@ pub struct Estimator {
     last_baro_alt_m: Option<f64>,
     /// Declination used at alignment (to correct yaw when the location becomes known).
     declination_used_rad: f64,
+    /// Interval before the latest IMU sample, s.
+    last_imu_dt_s: f64,
     /// Yaw σ right after coarse alignment: what the magnetometer can give at
     /// rest, limited by the hard-iron bias (see `correlate_heading_with_mag_states`).
     yaw_floor_std_rad: f64,
@@ -155,9 +157,9 @@ impl Estimator {
             core: new_core(opts, mask),
             mode: NavMode::Waiting,
             rest: new_rest(opts),
-            gps: GpsAid::new(&opts.gps),
+            gps: GpsAid::new(&lag_adjusted_gps(opts)),
             baro: BaroAid::new(&opts.baro),
-            mag: MagAid::new(&opts.mag),
+            mag: MagAid::new(&lag_adjusted_mag(opts)),
             zupt: ZeroVelocityAid::new(&opts.zupt),
             tilt: TiltAid::new(&opts.tilt),
             model_date,
@@ -170,6 +172,7 @@ impl Estimator {
             last_baro_alt_m: None,
             declination_used_rad: 0.0,
             yaw_floor_std_rad: 0.0,
+            last_imu_dt_s: 0.0,
             start_offset_ned_m: Vector3::zeros(),
             static_mask: mask,
             unobservable,
@@ -250,7 +253,7 @@ impl Estimator {
         self.zupt.clear();
         self.tilt.clear();
         // A new GPS aid (its timers are on the old boot clock), keeping the counters.
-        let old = std::mem::replace(&mut self.gps, GpsAid::new(&self.opts.gps));
+        let old = std::mem::replace(&mut self.gps, GpsAid::new(&lag_adjusted_gps(&self.opts)));
         self.gps.carry_counters_from(&old);
         self.last_imu = None;
         self.first_imu_us = None;
@@ -319,6 +322,7 @@ impl Estimator {
             return None;
         }
         let dt = (s.time_us - prev.time_us) as f64 * 1e-6;
+        self.last_imu_dt_s = dt;
         if dt > MAX_IMU_GAP_S {
             self.counters.imu_gaps += 1;
             if self.mode != NavMode::Waiting {
@@ -876,6 +880,24 @@ impl Estimator {
     fn estimate(&self, s: &ImuSample) -> Estimate {
         let x = &self.core.x;
         let p = &self.core.p;
+        // Output predictor over the IMU's own lag (`imu.lag_ms`): the state
+        // is the vehicle's at t − τ; carry it to t with the current rate and
+        // specific force, q ⊗ Exp(ω τ), v + (R f + g) τ, p + v τ + ½ a τ².
+        // Integrating each sample over the interval before it already leads
+        // by half an interval, so τ = lag − Δt/2 (11 ms of filter delay is
+        // 8.5 ms at 200 Hz, 1 ms at 50 Hz).
+        let rate_b = s.gyro_radps - x.gyro_bias_radps;
+        let tau = (self.opts.imu.lag_ms * 1e-3 - 0.5 * self.last_imu_dt_s).max(0.0);
+        let (q_nb, vel, dpos) = if tau > 0.0 {
+            let a_n = x.q_nb * (s.accel_mps2 - x.accel_bias_mps2) + self.core.gravity_n;
+            (
+                x.q_nb * UnitQuaternion::from_scaled_axis(rate_b * tau),
+                x.vel_ned_mps + a_n * tau,
+                x.vel_ned_mps * tau + a_n * (0.5 * tau * tau),
+            )
+        } else {
+            (x.q_nb, x.vel_ned_mps, Vector3::zeros())
+        };
         let diag_sqrt = |i: usize| {
             Vector3::new(
                 p[(i, i)].sqrt(),
@@ -886,14 +908,14 @@ impl Estimator {
         Estimate {
             time_us: s.time_us,
             mode: self.mode,
-            q_nb: x.q_nb,
-            vel_ned_mps: x.vel_ned_mps,
-            pos_ned_m: self.core.frame.map(|_| x.pos_ned_m),
-            pos_rel_start_ned_m: x.pos_ned_m + self.start_offset_ned_m,
+            q_nb,
+            vel_ned_mps: vel,
+            pos_ned_m: self.core.frame.map(|_| x.pos_ned_m + dpos),
+            pos_rel_start_ned_m: x.pos_ned_m + dpos + self.start_offset_ned_m,
             frame: self.core.frame,
             gyro_bias_radps: x.gyro_bias_radps,
             accel_bias_mps2: x.accel_bias_mps2,
-            angular_rate_body_radps: s.gyro_radps - x.gyro_bias_radps,
+            angular_rate_body_radps: rate_b,
             gyro_bias_std_radps: diag_sqrt(BG),
             pos_std_ned_m: diag_sqrt(POS),
             vel_std_ned_mps: diag_sqrt(VEL),
@@ -902,6 +924,24 @@ impl Estimator {
             reset_counter: self.reset_counter,
         }
     }
+}
+
+/// The IMU's own low-pass filter delays it by `imu.lag_ms`: the state
+/// integrated up to a sample stamped `t` is the vehicle's at `t − lag`. A GPS
+/// fix or field reading valid at `t_v` therefore matches the history entry
+/// stamped `t_v + lag`: its delay, counted on the IMU's stamps, is
+/// `delay − lag`. (The output is predicted forward by the lag instead:
+/// [`Estimator::estimate`].)
+fn lag_adjusted_gps(o: &EstimatorOptions) -> options::GpsOptions {
+    let mut g = o.gps.clone();
+    g.delay_ms = (g.delay_ms - o.imu.lag_ms).max(0.0);
+    g
+}
+
+fn lag_adjusted_mag(o: &EstimatorOptions) -> options::MagOptions {
+    let mut m = o.mag.clone();
+    m.delay_ms = (m.delay_ms - o.imu.lag_ms).max(0.0);
+    m
 }
 
 /// States frozen by configuration (sensors disabled, optional states off).

@@ -24,6 +24,11 @@ pub struct ImuOptions {
     pub gyro_bias_random_walk: f64,
     /// Accelerometer bias random walk, m/s²/√s.
     pub accel_bias_random_walk: f64,
+    /// Group delay of the autopilot's own IMU low-pass filter, ms (ArduPilot
+    /// INS_GYRO_FILTER/INS_ACCEL_FILTER 20 Hz: ≈ 9 ms measured on the SITL
+    /// flight). Output is predicted forward by it; aiding delays are
+    /// counted against it.
+    pub lag_ms: f64,
     /// Raise the white-noise densities to the vibration measured in flight
     /// (`estimator::vibration`); the configured densities are the floor.
     pub vibration_adaptive: bool,
