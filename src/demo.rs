@@ -16,6 +16,21 @@ pub struct DemoResult {
     pub report: LiveReport,
 }
 
+/// How to run a demo beyond the scenario and flavour.
+#[derive(Debug, Clone, Default)]
+pub struct DemoOptions {
+    /// Simulated seconds per wall-clock second.
+    pub speed: f64,
+    /// Simulated time to run (default: the whole scenario).
+    pub duration_s: Option<f64>,
+    /// Status line on stderr.
+    pub show_status: bool,
+    /// Both sides keep what each ODOMETRY claimed about its covariance: the
+    /// mock what arrived (`score.estimates.covariance_log`), mavnav the
+    /// filter's standard deviations (`report.sent_log`).
+    pub record_covariance: bool,
+}
+
 /// The mock autopilot on `udpin:127.0.0.1:0`, mavnav on `udpout:` to it;
 /// runs the scenario at `speed` × real time for `duration_s` of simulated
 /// time (default: the whole scenario).
@@ -27,6 +42,23 @@ pub async fn run_demo(
     duration_s: Option<f64>,
     show_status: bool,
 ) -> anyhow::Result<DemoResult> {
+    let opts = DemoOptions {
+        speed,
+        duration_s,
+        show_status,
+        record_covariance: false,
+    };
+    run_demo_with(cfg, scenario, flavour, &opts).await
+}
+
+/// [`run_demo`] with all the options.
+pub async fn run_demo_with(
+    cfg: &Config,
+    scenario: &Scenario,
+    flavour: Flavour,
+    o: &DemoOptions,
+) -> anyhow::Result<DemoResult> {
+    let (speed, duration_s, show_status) = (o.speed, o.duration_s, o.show_status);
     let ep = LinkEndpoint::open("udpin:127.0.0.1:0").await?;
     let port = ep.local_addr()?.port();
     let (score_tx, score_rx) = tokio::sync::watch::channel(LiveScore::default());
@@ -37,6 +69,7 @@ pub async fn run_demo(
         duration_s,
         status: Some(score_tx),
         wait_for_peer_s: 10.0,
+        record_covariance: o.record_covariance,
     };
     let sc = scenario.clone();
     let mock = tokio::spawn(async move {
@@ -72,6 +105,7 @@ pub async fn run_demo(
             status_to_stderr: false,
             stop: Some(stop_rx),
             status: Some(report_tx),
+            record_sent: o.record_covariance,
         },
     )
     .await?;

@@ -102,6 +102,30 @@ pub struct LiveReport {
     pub gps_resets: u64,
     /// Modes the estimator went through (waiting, aligning, navigating, dead_reckoning).
     pub modes_seen: [bool; 4],
+    /// The filter's standard deviations of every estimate sent, when
+    /// [`RunLimits::record_sent`] (tests compare them with what arrived).
+    pub sent_log: Vec<SentRecord>,
+}
+
+/// What one sent estimate claimed about itself (the filter's `P`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SentRecord {
+    /// `time_usec` of the message.
+    pub time_us: u64,
+    pub pos_std_ned_m: [f64; 3],
+    pub vel_std_ned_mps: [f64; 3],
+    pub att_std_rpy_rad: [f64; 3],
+}
+
+impl SentRecord {
+    fn of(e: &Estimate) -> SentRecord {
+        SentRecord {
+            time_us: e.time_us,
+            pos_std_ned_m: e.pos_std_ned_m.into(),
+            vel_std_ned_mps: e.vel_std_ned_mps.into(),
+            att_std_rpy_rad: e.att_std_rpy_rad.into(),
+        }
+    }
 }
 
 impl LiveReport {
@@ -167,6 +191,8 @@ pub struct RunLimits {
     pub stop: Option<tokio::sync::watch::Receiver<bool>>,
     /// Publish the report here once per second (for a combined status line).
     pub status: Option<tokio::sync::watch::Sender<LiveReport>>,
+    /// Keep a [`SentRecord`] of every estimate sent in `LiveReport::sent_log` (tests).
+    pub record_sent: bool,
 }
 
 struct Sender {
@@ -276,6 +302,7 @@ pub async fn run_live(
     let mut last_statustext: Option<Instant> = None;
     let deadline = limits.duration.map(|d| start + d);
     let mut out: Vec<MavMessage> = Vec::with_capacity(8);
+    let mut out_records: Vec<SentRecord> = Vec::with_capacity(8);
     let mut stop = limits.stop.clone();
 
     loop {
@@ -295,7 +322,10 @@ pub async fn run_live(
                     eprintln!("{}", report.status_line());
                 }
                 if let Some(tx) = &limits.status {
+                    // The log stays out of the once-a-second copy.
+                    let log = std::mem::take(&mut report.sent_log);
                     let _ = tx.send(report.clone());
+                    report.sent_log = log;
                 }
             }
             r = link.recv() => {
@@ -373,6 +403,7 @@ pub async fn run_live(
                     requested = true;
                 }
                 out.clear();
+                out_records.clear();
                 let mut reboot = false;
                 pipe.push_frame(Some(r.arrival_unix_us), &frame, &mut |ev: &Event| match ev {
                     Event::Sample(s) => {
@@ -397,6 +428,9 @@ pub async fn run_live(
                                 } else {
                                     out.push(MavMessage::ODOMETRY(odometry(&e, preset, sender.mode, sender.est_type)));
                                 }
+                                if limits.record_sent {
+                                    out_records.push(SentRecord::of(&e));
+                                }
                                 sender.last_sent_us = Some(e.time_us);
                             }
                             report.last_estimate = Some(e);
@@ -407,6 +441,7 @@ pub async fn run_live(
                         // reboot carry the old boot clock: sending one would make
                         // the rebooted autopilot reject every newer-but-smaller stamp.
                         out.clear();
+                        out_records.clear();
                         reboot = true;
                         report.span_us = [None; 4];
                         report.span_count = [0; 4];
@@ -420,6 +455,7 @@ pub async fn run_live(
                         report.sent += 1;
                     }
                 }
+                report.sent_log.extend_from_slice(&out_records);
                 // Latency from the IMU sample to the estimate leaving: the
                 // boot clock now (least-delay mapping) minus the sample's time,
                 // so the reorder wait and the transport are included.

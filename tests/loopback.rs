@@ -152,3 +152,131 @@ fn px4_timesync_converges_on_our_boot_clock_answers() {
         r.score.timesync_offset_us
     );
 }
+
+/// One figure-eight flight (the nose follows the path, so the heading sweeps
+/// through ±180°) with both sides recording what each ODOMETRY claimed.
+fn figure8(flavour: Flavour) -> mavnav::demo::DemoResult {
+    let mut sc = Scenario::load("figure8").unwrap();
+    // Static start, climb, accelerate, then two full turns (one each way).
+    sc.duration_s = Some(80.0);
+    let cfg = Config::embedded_default();
+    let opts = mavnav::demo::DemoOptions {
+        speed: 10.0,
+        record_covariance: true,
+        ..Default::default()
+    };
+    let r = runtime()
+        .block_on(mavnav::demo::run_demo_with(&cfg, &sc, flavour, &opts))
+        .unwrap();
+    println!("{}\n{}", r.score, r.report);
+    r
+}
+
+/// The mock reads the velocity as `child_frame_id` says (BODY_FRD) and
+/// rotates it by the received `q`: it must match the true NED velocity
+/// while the vehicle turns, and the same numbers taken as NED must not.
+fn assert_body_frame_velocity(r: &mavnav::demo::DemoResult, frame_id: &str) {
+    let f = &r.score.estimates.frame_check;
+    assert!(f.n > 500, "{} checked samples", f.n);
+    assert!(
+        f.yaw_range_deg.0 < -135.0 && f.yaw_range_deg.1 > 135.0,
+        "heading swept {:?}",
+        f.yaw_range_deg
+    );
+    assert_eq!(f.frame_ids.keys().collect::<Vec<_>>(), vec![frame_id]);
+    assert!(
+        f.rotated_err_mps.rms() < 0.15,
+        "rotated by q: {} m/s",
+        f.rotated_err_mps.rms()
+    );
+    assert!(
+        f.unrotated_err_mps.rms() > 3.0,
+        "unrotated: {} m/s",
+        f.unrotated_err_mps.rms()
+    );
+}
+
+/// The covariance diagonal that arrived is the filter's `P` (its reported
+/// standard deviations at the same `time_usec`, squared, to f32 precision),
+/// and the mock's truth errors mostly lie inside 3σ of it.
+fn assert_covariance_is_the_filters(r: &mavnav::demo::DemoResult) {
+    let sent: std::collections::BTreeMap<u64, &mavnav::live::SentRecord> =
+        r.report.sent_log.iter().map(|s| (s.time_us, s)).collect();
+    let got = &r.score.estimates.covariance_log;
+    // 30 Hz asked; on a 50 Hz IMU (ArduPilot) that is every other sample, 25 Hz.
+    assert!(got.len() > 1500, "{} ODOMETRY recorded", got.len());
+    let close = |a: f32, b: f64| ((a as f64) - b).abs() <= 2e-6 * b.abs() + 1e-12;
+    let mut matched = 0;
+    for c in got {
+        let Some(s) = sent.get(&c.time_usec) else {
+            continue;
+        };
+        matched += 1;
+        for k in 0..3 {
+            assert!(
+                close(c.pose_diag[k], s.pos_std_ned_m[k].powi(2)),
+                "pos {k} at {}: {} vs {}",
+                c.time_usec,
+                c.pose_diag[k],
+                s.pos_std_ned_m[k].powi(2)
+            );
+            assert!(
+                close(c.pose_diag[3 + k], s.att_std_rpy_rad[k].powi(2)),
+                "att {k} at {}: {} vs {}",
+                c.time_usec,
+                c.pose_diag[3 + k],
+                s.att_std_rpy_rad[k].powi(2)
+            );
+        }
+        // Velocity goes in body axes: its trace is the NED one.
+        let trace: f64 = c.vel_diag.iter().map(|v| *v as f64).sum();
+        let ned: f64 = s.vel_std_ned_mps.iter().map(|v| v * v).sum();
+        assert!(
+            (trace - ned).abs() <= 1e-5 * ned,
+            "velocity trace at {}: {trace} vs {ned}",
+            c.time_usec
+        );
+    }
+    assert!(
+        matched * 100 >= got.len() * 99,
+        "{matched} of {} matched a sent estimate",
+        got.len()
+    );
+    // Truth errors against the claimed σ. Measured (figure-eight, 10×):
+    // PX4 ≥ 97% within 3σ on every axis but roll (87%: overconfident in
+    // the turn reversals); ArduPilot (50 Hz IMU) ≥ 95% but body vy (65%).
+    // A σ ten times too small would put ~25% inside: the bounds catch that.
+    let k = &r.score.estimates.consistency;
+    assert!(k.n > 1500, "{} scored", k.n);
+    let all: u64 = k.within_3_sigma.iter().sum();
+    assert!(
+        all as f64 > 0.9 * 6.0 * k.n as f64,
+        "{:.1}% within 3σ over all axes",
+        100.0 * all as f64 / (6.0 * k.n as f64)
+    );
+    for (i, name) in ["vx", "vy", "vz", "roll", "pitch", "yaw"]
+        .iter()
+        .enumerate()
+    {
+        let frac = k.fraction_within_3_sigma(i);
+        assert!(frac > 0.6, "{name}: {:.1}% within 3σ", 100.0 * frac);
+        assert!(k.mean_z2(i) < 10.0, "{name}: mean z² {}", k.mean_z2(i));
+    }
+}
+
+#[test]
+fn px4_figure8_frames_and_covariance_over_the_wire() {
+    let r = figure8(Flavour::Px4);
+    assert_body_frame_velocity(&r, "MAV_FRAME_LOCAL_NED");
+    assert_covariance_is_the_filters(&r);
+}
+
+/// ArduPilot's `LOCAL_FRD` here carries the same north-aligned axes as
+/// `LOCAL_NED` (AP_VisualOdom reads them as NED; see `output::odometry`), so
+/// the same rotation by `q` must give the true NED velocity.
+#[test]
+fn ardupilot_figure8_frames_and_covariance_over_the_wire() {
+    let r = figure8(Flavour::ArduPilot);
+    assert_body_frame_velocity(&r, "MAV_FRAME_LOCAL_FRD");
+    assert_covariance_is_the_filters(&r);
+}

@@ -227,6 +227,11 @@ impl Autopilot {
         &self.scorer
     }
 
+    /// Keep the covariance diagonal of every ODOMETRY received (tests).
+    pub fn record_covariance(&mut self, on: bool) {
+        self.scorer.record_covariance(on);
+    }
+
     fn send(&mut self, msg: &MavMessage, t_s: f64, out: &mut impl FnMut(f64, &[u8])) {
         self.buf.clear();
         self.writer.encode_into(msg, &mut self.buf);

@@ -89,6 +89,9 @@ pub struct RunOptions {
     pub status: Option<watch::Sender<LiveScore>>,
     /// For `udpin`: how long to wait for the companion's first datagram, wall-clock s.
     pub wait_for_peer_s: f64,
+    /// Keep the covariance diagonal of every ODOMETRY received
+    /// (`EstimateScore::covariance_log`; for tests, capped).
+    pub record_covariance: bool,
 }
 
 impl Default for RunOptions {
@@ -98,6 +101,7 @@ impl Default for RunOptions {
             duration_s: None,
             status: None,
             wait_for_peer_s: 30.0,
+            record_covariance: false,
         }
     }
 }
@@ -260,6 +264,7 @@ pub async fn run_on_endpoint(
         );
     }
     let mut ap = Autopilot::new(sc, flavour)?;
+    ap.record_covariance(opts.record_covariance);
     let mut link = LinkShaper::new(&sc.faults, sc.seed);
     let end_s = opts
         .duration_s

@@ -9,11 +9,23 @@
 //! is unknown to the autopilot, so live position error is reported after
 //! removing its mean (a constant origin offset); `score_csv` gives absolute
 //! position error from lat/lon/alt.
+//!
+//! ODOMETRY is also checked for what a receiver makes of its frames and
+//! covariances, from the truth and with conversions of our own:
+//! - [`FrameCheck`]: the velocity read as `child_frame_id = BODY_FRD` and
+//!   rotated into the local frame by the received `q` against the true NED
+//!   velocity, and (to show the check can fail) the same velocity taken
+//!   unrotated, on samples where the vehicle moves and its heading is far
+//!   from north (a body velocity equals the NED one only at yaw 0);
+//! - [`Consistency`]: the truth error of the body velocity and of roll,
+//!   pitch, yaw against the standard deviations the covariance diagonal
+//!   claims (pose indices 15, 18, 20; velocity 0, 6, 11), and optionally a
+//!   log of the received diagonals ([`EstimateScorer::record_covariance`]).
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::fmt;
 
-use mavlink::dialects::common::{MavFrame, MavMessage};
+use mavlink::dialects::common::{MavFrame, MavMessage, ODOMETRY_DATA};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::acceptance::{AcceptanceStats, EstimateKind, EstimateView, Rules, observe};
@@ -85,11 +97,72 @@ pub struct EstimateScore {
     pub rate_hz: f64,
     /// Changes of reset_counter seen.
     pub reset_counter_changes: u64,
+    /// Frames of the ODOMETRY velocity, checked against the truth.
+    pub frame_check: FrameCheck,
+    /// Truth errors against the covariance the ODOMETRY claims.
+    pub consistency: Consistency,
+    /// Received ODOMETRY covariance diagonals (only when recording).
+    pub covariance_log: Vec<CovarianceRecord>,
     /// PX4's verdicts.
     pub px4: AcceptanceStats,
     /// ArduPilot's verdicts.
     pub ardupilot: AcceptanceStats,
 }
+
+/// The body-frame velocity check (see the module doc).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameCheck {
+    /// ODOMETRY checked: BODY_FRD velocity, truth horizontal speed > 2 m/s,
+    /// true heading more than 45° from north.
+    pub n: u64,
+    /// |q ⊗ v_body ⊗ q⁻¹ − v_true_ned|, m/s.
+    pub rotated_err_mps: Rms,
+    /// |v_body − v_true_ned| (the velocity taken as if it were NED), m/s.
+    pub unrotated_err_mps: Rms,
+    /// Smallest and largest true heading among the checked samples, degrees.
+    pub yaw_range_deg: (f64, f64),
+    /// Checked samples by `frame_id` (MAVLink name).
+    pub frame_ids: BTreeMap<String, u64>,
+}
+
+/// Truth errors normalised by the claimed standard deviations, per axis:
+/// body velocity x, y, z, then roll, pitch, yaw.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Consistency {
+    /// ODOMETRY with a valid quality and a finite, positive diagonal.
+    pub n: u64,
+    /// Samples with |error| ≤ 3σ, per axis.
+    pub within_3_sigma: [u64; 6],
+    /// Sum of (error/σ)², per axis (its mean is ≈ 1 for an honest filter).
+    pub sum_z2: [f64; 6],
+}
+
+impl Consistency {
+    /// Fraction of samples within 3σ on axis `k` (NaN without samples).
+    pub fn fraction_within_3_sigma(&self, k: usize) -> f64 {
+        self.within_3_sigma[k] as f64 / self.n as f64
+    }
+    /// Mean (error/σ)² on axis `k`.
+    pub fn mean_z2(&self, k: usize) -> f64 {
+        self.sum_z2[k] / self.n as f64
+    }
+}
+
+/// The covariance diagonal of one received ODOMETRY, as sent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CovarianceRecord {
+    /// The message's `time_usec`.
+    pub time_usec: u64,
+    /// `pose_covariance[0, 6, 11, 15, 18, 20]`: x, y, z (m²), roll, pitch, yaw (rad²).
+    pub pose_diag: [f32; 6],
+    /// `velocity_covariance[0, 6, 11]`: body vx, vy, vz (m²/s²).
+    pub vel_diag: [f32; 3],
+}
+
+/// Upper-triangle indices of the diagonal of a 6×6 (row-major).
+const DIAG: [usize; 6] = [0, 6, 11, 15, 18, 20];
+/// Most covariance records kept (a long live run must not grow without bound).
+const MAX_COV_RECORDS: usize = 200_000;
 
 /// Live scorer state.
 #[derive(Debug, Clone, Default)]
@@ -104,6 +177,7 @@ pub struct EstimateScorer {
     first_arrival_us: Option<u64>,
     last_arrival_us: u64,
     last_reset_counter: Option<u8>,
+    record_cov: bool,
 }
 
 impl EstimateScorer {
@@ -113,6 +187,12 @@ impl EstimateScorer {
             capacity: (history_s * rate_hz) as usize + 1,
             ..Self::default()
         }
+    }
+
+    /// Keep the covariance diagonal of every ODOMETRY in
+    /// [`EstimateScore::covariance_log`] (tests; capped).
+    pub fn record_covariance(&mut self, on: bool) {
+        self.record_cov = on;
     }
 
     /// Record the truth of one tick (boot clock of the current boot).
@@ -266,11 +346,82 @@ impl EstimateScorer {
         if let Some(v) = vel {
             self.score.vel_mps.add((v - truth.vel_ned_mps).norm());
         }
+        if let MavMessage::ODOMETRY(o) = msg
+            && let Some(q) = q
+        {
+            self.check_odometry(o, &q, &truth);
+        }
         if let Some(p) = pos {
             let e = p - truth.pos_ned_m;
             self.pos_sum += e;
             self.pos_sq += e.norm_squared();
             self.pos_n += 1;
+        }
+    }
+
+    fn check_odometry(&mut self, o: &ODOMETRY_DATA, q: &UnitQuaternion<f64>, truth: &TruthPoint) {
+        let v_b = Vector3::new(o.vx as f64, o.vy as f64, o.vz as f64);
+        let true_yaw_deg = truth.q_nb.euler_angles().2.to_degrees();
+        let v_t = truth.vel_ned_mps;
+        if o.child_frame_id == MavFrame::MAV_FRAME_BODY_FRD
+            && v_b.iter().all(|x| x.is_finite())
+            && v_t.xy().norm() > 2.0
+            && true_yaw_deg.abs() > 45.0
+        {
+            let f = &mut self.score.frame_check;
+            f.rotated_err_mps.add((q * v_b - v_t).norm());
+            f.unrotated_err_mps.add((v_b - v_t).norm());
+            f.yaw_range_deg = if f.n == 0 {
+                (true_yaw_deg, true_yaw_deg)
+            } else {
+                (
+                    f.yaw_range_deg.0.min(true_yaw_deg),
+                    f.yaw_range_deg.1.max(true_yaw_deg),
+                )
+            };
+            f.n += 1;
+            *f.frame_ids.entry(format!("{:?}", o.frame_id)).or_default() += 1;
+        }
+        let pose: [f32; 6] = DIAG.map(|i| o.pose_covariance[i]);
+        let vel: [f32; 3] = [0, 1, 2].map(|k| o.velocity_covariance[DIAG[k]]);
+        if self.record_cov && self.score.covariance_log.len() < MAX_COV_RECORDS {
+            self.score.covariance_log.push(CovarianceRecord {
+                time_usec: o.time_usec,
+                pose_diag: pose,
+                vel_diag: vel,
+            });
+        }
+        let var: [f64; 6] = [
+            vel[0] as f64,
+            vel[1] as f64,
+            vel[2] as f64,
+            pose[3] as f64,
+            pose[4] as f64,
+            pose[5] as f64,
+        ];
+        if o.quality < 0 || !var.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return;
+        }
+        // Body velocity error in the estimate's own body axes (the axes its
+        // velocity covariance is given in).
+        let e_v = v_b - q.inverse() * v_t;
+        // Attitude error as a small rotation in NED, split like the pose
+        // covariance: roll/pitch in the heading frame, yaw about down.
+        let d = (q * truth.q_nb.inverse()).scaled_axis();
+        let (c, s) = (
+            true_yaw_deg.to_radians().cos(),
+            true_yaw_deg.to_radians().sin(),
+        );
+        let e_rp = Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, 0.0);
+        let err = [e_v.x, e_v.y, e_v.z, e_rp.x, e_rp.y, d.z];
+        let k = &mut self.score.consistency;
+        k.n += 1;
+        for i in 0..6 {
+            let z2 = err[i] * err[i] / var[i];
+            k.sum_z2[i] += z2;
+            if z2 <= 9.0 {
+                k.within_3_sigma[i] += 1;
+            }
         }
     }
 
@@ -345,6 +496,35 @@ impl fmt::Display for EstimateScore {
             "latency IMU sample → arrival: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; reset_counter changes {}",
             self.latency_ms.0, self.latency_ms.1, self.latency_ms.2, self.reset_counter_changes
         )?;
+        let fc = &self.frame_check;
+        if fc.n > 0 {
+            writeln!(
+                f,
+                "frames: {} BODY_FRD velocities at heading {:.0}°..{:.0}° {:?}: rotated by q error RMS {:.3} m/s, unrotated {:.3} m/s",
+                fc.n,
+                fc.yaw_range_deg.0,
+                fc.yaw_range_deg.1,
+                fc.frame_ids,
+                fc.rotated_err_mps.rms(),
+                fc.unrotated_err_mps.rms()
+            )?;
+        }
+        let k = &self.consistency;
+        if k.n > 0 {
+            write!(f, "consistency ({} ODOMETRY): within 3σ / mean z²", k.n)?;
+            for (i, name) in ["vx", "vy", "vz", "roll", "pitch", "yaw"]
+                .iter()
+                .enumerate()
+            {
+                write!(
+                    f,
+                    " {name} {:.1}%/{:.2}",
+                    100.0 * k.fraction_within_3_sigma(i),
+                    k.mean_z2(i)
+                )?;
+            }
+            writeln!(f)?;
+        }
         for (name, a) in [("PX4", &self.px4), ("ArduPilot", &self.ardupilot)] {
             write!(
                 f,
