@@ -14,6 +14,7 @@ pub mod demo;
 pub mod estimator;
 pub mod fixture;
 pub mod frame;
+pub mod fusion;
 pub mod link;
 pub mod live;
 pub mod noise;

@@ -9,7 +9,9 @@
 //! MAV_CMD_SET_MESSAGE_INTERVAL stream requests on connect and after a
 //! reboot with their COMMAND_ACKs counted, rate-limited STATUSTEXT on state
 //! changes, the latency from an IMU sample's arrival to the estimate leaving
-//! (p50/p99), and a one-line status once per second.
+//! (p50/p99), whether the autopilot fuses the estimate (`crate::fusion`:
+//! STATUSTEXT, EKF_STATUS_REPORT, ESTIMATOR_STATUS, the ODOMETRY echo), and
+//! a one-line status once per second.
 
 use std::time::{Duration, Instant};
 
@@ -21,6 +23,7 @@ use tracing::{info, warn};
 
 use crate::config::Config;
 use crate::estimator::{Estimate, Estimator, NavMode, ResetReason};
+use crate::fusion::{FusionMonitor, FusionSeen};
 use crate::link::{Link, LinkUrl};
 use crate::output::odometry::{
     FramePreset, OutputMode, estimator_type, odometry, vision_position, vision_speed,
@@ -29,8 +32,9 @@ use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
 use crate::timesync::{BootClock, answer};
 
-/// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, STATUSTEXT.
-const LIVE_MSG_IDS: [u32; 6] = [0, 26, 77, 105, 111, 253];
+/// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, ESTIMATOR_STATUS,
+/// STATUSTEXT, ODOMETRY (the autopilot's: PX4's loopback echo of ours).
+const LIVE_MSG_IDS: [u32; 8] = [0, 26, 77, 105, 111, 230, 253, 331];
 
 /// Latency histogram, 0.1 ms bins up to 1 s (fixed size: no allocation per sample).
 #[derive(Clone)]
@@ -86,7 +90,12 @@ pub struct LiveReport {
     pub acks_rejected: u64,
     pub reboots: u64,
     pub resets: u64,
-    pub fusion_seen: bool,
+    /// Whether the autopilot fuses our estimate, and on what evidence (`crate::fusion`).
+    pub fusion: FusionSeen,
+    /// ArduPilot EKF_STATUS_REPORTs received.
+    pub ekf_status_reports: u64,
+    /// PX4 ODOMETRY loopback echoes of ours (MAV_ODOM_LP = 1).
+    pub odometry_echoes: u64,
     pub autopilot: Option<FramePreset>,
     pub latency: Latency,
     pub mode: Option<NavMode>,
@@ -164,7 +173,7 @@ impl LiveReport {
                 .unwrap_or_else(|| "-".into())
         };
         format!(
-            "{:<14} imu {:>7} ({:.0} Hz) gps {:>5} | sent {:>6} | latency p50 {} ms p99 {} ms | acks {}/{} | resets {} | fusion {}",
+            "{:<14} imu {:>7} ({:.0} Hz) gps {:>5} | sent {:>6} | latency p50 {} ms p99 {} ms | acks {}/{} | resets {} | fusion seen: {}",
             self.mode.map(|m| m.name()).unwrap_or("no data"),
             self.samples[0],
             self.rate_hz(0).unwrap_or(0.0),
@@ -175,7 +184,7 @@ impl LiveReport {
             self.acks_accepted,
             self.stream_requests,
             self.resets,
-            if self.fusion_seen { "seen" } else { "not seen" }
+            self.fusion.fusion.name()
         )
     }
 }
@@ -304,6 +313,7 @@ pub async fn run_live(
     let mut out: Vec<MavMessage> = Vec::with_capacity(8);
     let mut out_records: Vec<SentRecord> = Vec::with_capacity(8);
     let mut stop = limits.stop.clone();
+    let mut fusion = FusionMonitor::default();
 
     loop {
         let sleep_until = deadline.unwrap_or(start + Duration::from_secs(u32::MAX as u64));
@@ -318,6 +328,18 @@ pub async fn run_live(
                 if link.send(&heartbeat()).is_ok() {
                     report.heartbeats_sent += 1;
                 }
+                if let (n, Some(seen)) = link.ekf_status_report()
+                    && n > report.ekf_status_reports
+                    && Some(seen.sysid) == autopilot_sysid
+                {
+                    report.ekf_status_reports = n;
+                    fusion.on_ekf_status_report(seen.report);
+                }
+                let now_seen = fusion.seen(sender.preset);
+                if now_seen.fusion != report.fusion.fusion {
+                    info!(fusion = now_seen.fusion.name(), why = %now_seen.why, "fusion by the autopilot");
+                }
+                report.fusion = now_seen;
                 if limits.status_to_stderr {
                     eprintln!("{}", report.status_line());
                 }
@@ -338,6 +360,8 @@ pub async fn run_live(
                 // Only the few messages this loop handles are parsed here (the
                 // pipeline decodes the sensor ones itself): HEARTBEAT, IMU stamps,
                 // TIMESYNC, COMMAND_ACK, STATUSTEXT.
+                // Not ours echoed by a router: the autopilot's own component.
+                let from_autopilot = Some(frame.sysid) == autopilot_sysid && frame.compid != o.compid;
                 if LIVE_MSG_IDS.contains(&frame.msgid)
                     && let Ok(msg) = frame.parse()
                 {
@@ -382,12 +406,11 @@ pub async fn run_live(
                                 warn!(result = ?a.result, "the autopilot refused a stream request");
                             }
                         }
-                        MavMessage::STATUSTEXT(s) => {
-                            let text = s.text.to_str().unwrap_or_default().to_ascii_lowercase();
-                            if text.contains("external nav") || text.contains("vision") || text.contains("ext nav") {
-                                report.fusion_seen = true;
-                            }
+                        MavMessage::STATUSTEXT(s) if from_autopilot => {
+                            fusion.on_statustext(s.text.to_str().unwrap_or_default());
                         }
+                        MavMessage::ESTIMATOR_STATUS(s) if from_autopilot => fusion.on_estimator_status(s),
+                        MavMessage::ODOMETRY(od) if from_autopilot => fusion.on_autopilot_odometry(od),
                         _ => {}
                     }
                 }
@@ -426,7 +449,9 @@ pub async fn run_live(
                                     out.push(MavMessage::VISION_POSITION_ESTIMATE(vision_position(&e)));
                                     out.push(MavMessage::VISION_SPEED_ESTIMATE(vision_speed(&e)));
                                 } else {
-                                    out.push(MavMessage::ODOMETRY(odometry(&e, preset, sender.mode, sender.est_type)));
+                                    let od = odometry(&e, preset, sender.mode, sender.est_type);
+                                    fusion.on_sent(&od, od.quality >= 0);
+                                    out.push(MavMessage::ODOMETRY(od));
                                 }
                                 if limits.record_sent {
                                     out_records.push(SentRecord::of(&e));
@@ -465,6 +490,7 @@ pub async fn run_live(
                     report.latency.add(Duration::from_micros(now.saturating_sub(e.time_us)));
                 }
                 if reboot {
+                    fusion.reboot();
                     report.reboots += 1;
                     clock.reset();
                     sender.last_sent_us = None;
@@ -487,6 +513,15 @@ pub async fn run_live(
         }
     }
     report.autopilot = sender.preset;
+    if let (n, Some(seen)) = link.ekf_status_report()
+        && n > report.ekf_status_reports
+        && Some(seen.sysid) == autopilot_sysid
+    {
+        report.ekf_status_reports = n;
+        fusion.on_ekf_status_report(seen.report);
+    }
+    report.fusion = fusion.seen(sender.preset);
+    report.odometry_echoes = fusion.echoes();
     report.aid = est.aid_status();
     report.gps_resets = est.gps_resets();
     Ok(report)
@@ -538,14 +573,9 @@ impl std::fmt::Display for LiveReport {
         )?;
         writeln!(
             f,
-            "  autopilot reboots {}; estimator resets {}; fusion by the autopilot {}",
-            self.reboots,
-            self.resets,
-            if self.fusion_seen {
-                "reported"
-            } else {
-                "not reported"
-            }
-        )
+            "  autopilot reboots {}; estimator resets {}",
+            self.reboots, self.resets
+        )?;
+        writeln!(f, "  fusion seen: {}", self.fusion)
     }
 }

@@ -157,6 +157,8 @@ fn px4_timesync_converges_on_our_boot_clock_answers() {
 /// through ±180°) with both sides recording what each ODOMETRY claimed.
 fn figure8(flavour: Flavour) -> mavnav::demo::DemoResult {
     let mut sc = Scenario::load("figure8").unwrap();
+    // PX4 MAV_ODOM_LP = 1: it streams back the ODOMETRY it received.
+    sc.px4_odom_loopback = true;
     // Static start, climb, accelerate, then two full turns (one each way).
     sc.duration_s = Some(80.0);
     let cfg = Config::embedded_default();
@@ -269,6 +271,17 @@ fn px4_figure8_frames_and_covariance_over_the_wire() {
     let r = figure8(Flavour::Px4);
     assert_body_frame_velocity(&r, "MAV_FRAME_LOCAL_NED");
     assert_covariance_is_the_filters(&r);
+    // PX4 names no fused sources over MAVLink: the honest answer is
+    // "unknown", with the loopback echo and ESTIMATOR_STATUS as evidence.
+    let f = &r.report.fusion;
+    assert_eq!(f.fusion, mavnav::fusion::Fusion::Unknown, "{f}");
+    assert!(f.why.contains("echo of ours"), "{f}");
+    assert!(f.why.contains("horizontal aiding active"), "{f}");
+    assert!(
+        r.report.odometry_echoes > 1000,
+        "{}",
+        r.report.odometry_echoes
+    );
 }
 
 /// ArduPilot's `LOCAL_FRD` here carries the same north-aligned axes as
@@ -279,4 +292,35 @@ fn ardupilot_figure8_frames_and_covariance_over_the_wire() {
     let r = figure8(Flavour::ArduPilot);
     assert_body_frame_velocity(&r, "MAV_FRAME_LOCAL_FRD");
     assert_covariance_is_the_filters(&r);
+    // EKF3 announced it; EKF_STATUS_REPORT (ardupilotmega, decoded raw) arrived at 1 Hz.
+    let f = &r.report.fusion;
+    assert_eq!(f.fusion, mavnav::fusion::Fusion::Yes, "{f}");
+    assert!(f.why.contains("is using external nav data"), "{f}");
+    assert!(
+        r.report.ekf_status_reports >= 70,
+        "{}",
+        r.report.ekf_status_reports
+    );
+}
+
+/// ArduPilot loses GPS and gets nothing it can use from us (attitude-only
+/// output has no position or velocity): its EKF_STATUS_REPORT shows
+/// constant-position mode while we send valid estimates, so "no".
+#[test]
+fn ardupilot_without_usable_estimates_reports_fusion_no() {
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.duration_s = Some(60.0);
+    sc.faults = vec![mavnav_sitl::faults::Fault::GpsOutage {
+        start_s: 30.0,
+        end_s: 60.0,
+    }];
+    let mut cfg = Config::embedded_default();
+    cfg.output.mode = "attitude".into();
+    let r = runtime()
+        .block_on(run_demo(&cfg, &sc, Flavour::ArduPilot, 10.0, None, false))
+        .unwrap();
+    println!("{}\n{}", r.score, r.report);
+    let f = &r.report.fusion;
+    assert_eq!(f.fusion, mavnav::fusion::Fusion::No, "{f}");
+    assert!(f.why.contains("EKF_STATUS_REPORT"), "{f}");
 }

@@ -79,6 +79,39 @@ pub struct AutopilotStats {
     pub px4_stamp_error_ms: Rms,
 }
 
+/// Has the autopilot's EKF taken up the companion's estimate? Accepted
+/// estimates with no gap beyond the rules' timeout, for long enough.
+#[derive(Debug, Clone, Copy, Default)]
+struct ExtNav {
+    /// Boot time of the first accepted estimate of the current run, µs.
+    since_us: Option<u64>,
+    /// Boot time of the last accepted one, µs.
+    last_us: u64,
+    /// ArduPilot: "EKF3 IMUn is using external nav data" sent for this run.
+    announced: bool,
+}
+
+impl ExtNav {
+    /// Accepted estimates this long without a gap start fusion, µs.
+    const START_US: u64 = 1_000_000;
+
+    fn accepted(&mut self, now_us: u64, timeout_us: u64) {
+        if self.since_us.is_none() || now_us.saturating_sub(self.last_us) > timeout_us {
+            self.since_us = Some(now_us);
+            self.announced = false;
+        }
+        self.last_us = now_us;
+    }
+
+    /// Fused at `now_us` (data fresh and flowing for `START_US`).
+    fn fused(&self, now_us: u64, timeout_us: u64) -> bool {
+        self.since_us.is_some_and(|s| {
+            now_us.saturating_sub(self.last_us) <= timeout_us
+                && self.last_us.saturating_sub(s) >= Self::START_US
+        })
+    }
+}
+
 /// The simulated vehicle and its autopilot.
 pub struct Autopilot {
     flavour: Flavour,
@@ -115,6 +148,9 @@ pub struct Autopilot {
     buf: Vec<u8>,
     rx_buf: Vec<Received>,
     armed_from_t: f64,
+    ext_nav: ExtNav,
+    /// PX4 MAV_ODOM_LP: the last accepted ODOMETRY, stamped as PX4 would, not yet echoed.
+    echo: Option<mavlink::dialects::common::ODOMETRY_DATA>,
 }
 
 const EPS: f64 = 1e-9;
@@ -173,6 +209,8 @@ impl Autopilot {
             buf: Vec::with_capacity(300),
             rx_buf: Vec::new(),
             armed_from_t,
+            ext_nav: ExtNav::default(),
+            echo: None,
             sc: sc.clone(),
         })
     }
@@ -264,6 +302,8 @@ impl Autopilot {
             self.writer.reset();
             self.timesync.reset();
             self.scorer.reboot();
+            self.ext_nav = ExtNav::default();
+            self.echo = None;
             self.mag_new = false;
             self.baro_new = false;
             self.stats.reboots += 1;
@@ -362,6 +402,7 @@ impl Autopilot {
                 self.send(&m, t, out);
             }
             self.send_periodic(t, boot_us, imu_tol, &onboard, out);
+            self.send_ekf_status(t, boot_us, imu_tol, faults.gps_outage, out);
         }
         Some(TickInfo {
             t_s: t,
@@ -451,6 +492,109 @@ impl Autopilot {
             // PX4 stamps requests with its boot clock in ns.
             let m = common::timesync(0, boot_us as i64 * 1000, 0, 0);
             self.send(&m, t, out);
+        }
+    }
+
+    /// What the autopilot tells about its EKF: ArduPilot EKF_STATUS_REPORT and
+    /// the "EKF3 IMUn is using external nav data" STATUSTEXT once it takes
+    /// the companion's estimate up; PX4 ESTIMATOR_STATUS (no per-source
+    /// bits: PX4 does not say over MAVLink which sources it fuses) and, with
+    /// MAV_ODOM_LP, the echo of the ODOMETRY received.
+    fn send_ekf_status(
+        &mut self,
+        t: f64,
+        boot_us: u64,
+        tol: u64,
+        gps_outage: bool,
+        out: &mut impl FnMut(f64, &[u8]),
+    ) {
+        use mavlink::dialects::common::{EstimatorStatusFlags as F, MavSeverity};
+        let timeout = match self.flavour {
+            Flavour::Px4 => crate::acceptance::Rules::Px4.max_gap_us(),
+            Flavour::ArduPilot => crate::acceptance::Rules::ArduPilot.max_gap_us(),
+        };
+        let fused = self.ext_nav.fused(boot_us, timeout);
+        // Horizontal aiding: GPS, or the companion's estimate once fused.
+        let aided = fused || !gps_outage;
+        let o = &self.sc.onboard;
+        match self.flavour {
+            Flavour::ArduPilot => {
+                if fused && !self.ext_nav.announced {
+                    self.ext_nav.announced = true;
+                    // One message per EKF3 core (one per IMU: the mock has two).
+                    for imu in 0..2 {
+                        let m = common::statustext(
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            &format!("EKF3 IMU{imu} is using external nav data"),
+                        );
+                        self.send(&m, t, out);
+                    }
+                }
+                if self.streams.due(id::EKF_STATUS_REPORT, boot_us, tol) {
+                    use ardupilot::ekf_flags::*;
+                    let flags = ATTITUDE
+                        | VELOCITY_VERT
+                        | POS_VERT_ABS
+                        | if aided {
+                            VELOCITY_HORIZ
+                                | POS_HORIZ_REL
+                                | POS_HORIZ_ABS
+                                | PRED_POS_HORIZ_REL
+                                | PRED_POS_HORIZ_ABS
+                        } else {
+                            CONST_POS_MODE
+                        };
+                    // Test ratios of a healthy EKF (innovation / gate).
+                    let ratios = [0.1, 0.15, 0.1, 0.05, 0.0];
+                    let p = ardupilot::ekf_status_report_payload(flags, ratios);
+                    self.buf.clear();
+                    self.writer.encode_raw_into(
+                        ardupilot::EKF_STATUS_REPORT_ID,
+                        ardupilot::EKF_STATUS_REPORT_CRC_EXTRA,
+                        &p,
+                        &mut self.buf,
+                    );
+                    *self
+                        .stats
+                        .sent_by_name
+                        .entry("EKF_STATUS_REPORT")
+                        .or_default() += 1;
+                    self.stats.frames_sent += 1;
+                    self.stats.bytes_sent += self.buf.len() as u64;
+                    out(t, &self.buf);
+                }
+            }
+            Flavour::Px4 => {
+                if self.streams.due(id::ESTIMATOR_STATUS, boot_us, tol) {
+                    let flags = F::ESTIMATOR_ATTITUDE
+                        | F::ESTIMATOR_VELOCITY_VERT
+                        | F::ESTIMATOR_POS_VERT_ABS
+                        | if aided {
+                            F::ESTIMATOR_VELOCITY_HORIZ
+                                | F::ESTIMATOR_POS_HORIZ_REL
+                                | F::ESTIMATOR_POS_HORIZ_ABS
+                                | F::ESTIMATOR_PRED_POS_HORIZ_REL
+                                | F::ESTIMATOR_PRED_POS_HORIZ_ABS
+                        } else {
+                            F::ESTIMATOR_CONST_POS_MODE
+                        };
+                    let m = common::estimator_status(
+                        boot_us,
+                        flags,
+                        [0.1, 0.15],
+                        o.pos_sigma_m as f32,
+                        o.pos_sigma_m as f32,
+                    );
+                    self.send(&m, t, out);
+                }
+                if self.sc.px4_odom_loopback
+                    && self.echo.is_some()
+                    && self.streams.due(id::ODOMETRY, boot_us, tol)
+                    && let Some(e) = self.echo.take()
+                {
+                    self.send(&MavMessage::ODOMETRY(e), t, out);
+                }
+            }
         }
     }
 
@@ -544,13 +688,36 @@ impl Autopilot {
                     MavMessage::VISION_POSITION_ESTIMATE(v) => Some(v.usec),
                     _ => None,
                 };
+                let mut px4_stamp = None;
                 if let Some(s) = stamp {
                     let px4 = self.timesync.sync_stamp(s, boot_us);
+                    px4_stamp = Some(px4);
                     self.stats
                         .px4_stamp_error_ms
                         .add((px4 as f64 - s as f64) / 1000.0);
                 }
-                self.scorer.on_message(&r.msg, boot_us);
+                let verdict = self.scorer.on_message(&r.msg, boot_us);
+                let rules = match self.flavour {
+                    Flavour::Px4 => crate::acceptance::Rules::Px4,
+                    Flavour::ArduPilot => crate::acceptance::Rules::ArduPilot,
+                };
+                let accepted = verdict.is_some_and(|(px4, ap)| match self.flavour {
+                    Flavour::Px4 => px4,
+                    Flavour::ArduPilot => ap,
+                });
+                if accepted {
+                    self.ext_nav.accepted(boot_us, rules.max_gap_us());
+                    // PX4 MAV_ODOM_LP streams back vehicle_visual_odometry:
+                    // the pose it received, stamped on its own clock.
+                    if let (MavMessage::ODOMETRY(o), Some(ts)) = (&r.msg, px4_stamp)
+                        && self.flavour == Flavour::Px4
+                    {
+                        self.echo = Some(mavlink::dialects::common::ODOMETRY_DATA {
+                            time_usec: ts,
+                            ..o.clone()
+                        });
+                    }
+                }
             }
             _ => {}
         }
@@ -628,6 +795,8 @@ mod tests {
         assert_eq!(count(&msgs, "SCALED_IMU2"), 100);
         assert_eq!(count(&msgs, "RAW_IMU"), 100);
         assert_eq!(count(&msgs, "TIMESYNC"), 0);
+        // EKF_STATUS_REPORT (ardupilotmega) at 1 Hz, outside the common dialect.
+        assert_eq!(ap.stats().sent_by_name.get("EKF_STATUS_REPORT"), Some(&2));
         for m in &msgs {
             if let MavMessage::SCALED_IMU(s) = &m.msg {
                 // mG: about −1000 on z at rest.

@@ -42,12 +42,18 @@
 //!   estimate: truth + slowly varying errors); SYSTEM_TIME and HEARTBEAT 1 Hz;
 //!   TIMESYNC requests 10 Hz (id 111 can be sped up to the IMU rate with
 //!   SET_MESSAGE_INTERVAL, which makes PX4's 500-exchange convergence quick).
+//!   ESTIMATOR_STATUS 1 Hz (valid-output flags only: PX4 names no fused
+//!   sources over MAVLink); with `px4_odom_loopback` (PX4 `MAV_ODOM_LP`) the
+//!   echo of each accepted ODOMETRY, restamped on PX4's TIMESYNC clock, at 30 Hz.
 //! - ArduPilot (`MAV_AUTOPILOT_ARDUPILOTMEGA`): SCALED_IMU, RAW_IMU (IMU 1) and
 //!   SCALED_IMU2 (IMU 2, independent errors) at 50 Hz in mG / mrad/s / mgauss;
 //!   SCALED_PRESSURE 50 Hz; GPS_RAW_INT per fix with `time_usec` = UNIX µs of
 //!   the fix's validity (map it with SYSTEM_TIME); ATTITUDE and
 //!   LOCAL_POSITION_NED 10 Hz; SYSTEM_TIME, HEARTBEAT 1 Hz. HIGHRES_IMU only
 //!   when requested (capped at the IMU rate). Answers TIMESYNC, sends none.
+//!   EKF_STATUS_REPORT (#193, ardupilotmega dialect, framed raw) at 1 Hz, and
+//!   STATUSTEXT "EKF3 IMU0/IMU1 is using external nav data" once accepted
+//!   estimates have flowed for 1 s without a gap over 300 ms.
 //! - Both answer COMMAND_LONG (sysid 1 / compid 1 or broadcast) with
 //!   COMMAND_ACK: SET_MESSAGE_INTERVAL (param2 > 0 µs, 0 = default, < 0 =
 //!   off; unknown ids DENIED), REQUEST_MESSAGE(MESSAGE_INTERVAL) and

@@ -230,8 +230,9 @@ impl EstimateScorer {
         })
     }
 
-    /// Handle one incoming message arriving at boot time `arrival_us`.
-    pub fn on_message(&mut self, msg: &MavMessage, arrival_us: u64) {
+    /// Handle one incoming message arriving at boot time `arrival_us`;
+    /// returns whether (PX4, ArduPilot) would fuse it (`None`: not an estimate).
+    pub fn on_message(&mut self, msg: &MavMessage, arrival_us: u64) -> Option<(bool, bool)> {
         let (view, pos, vel, q, reset) = match msg {
             MavMessage::ODOMETRY(o) => {
                 self.score.odometry += 1;
@@ -313,10 +314,10 @@ impl EstimateScorer {
                     None,
                 )
             }
-            _ => return,
+            _ => return None,
         };
-        observe(&mut self.score.px4, Rules::Px4, &view, arrival_us);
-        observe(
+        let px4 = observe(&mut self.score.px4, Rules::Px4, &view, arrival_us);
+        let ardupilot = observe(
             &mut self.score.ardupilot,
             Rules::ArduPilot,
             &view,
@@ -332,7 +333,7 @@ impl EstimateScorer {
         self.last_arrival_us = arrival_us;
         let Some(truth) = self.truth_at(view.time_usec) else {
             self.score.unmatched += 1;
-            return;
+            return Some((px4, ardupilot));
         };
         if view.kind != EstimateKind::VisionSpeed {
             self.latencies_ms
@@ -357,6 +358,7 @@ impl EstimateScorer {
             self.pos_sq += e.norm_squared();
             self.pos_n += 1;
         }
+        Some((px4, ardupilot))
     }
 
     fn check_odometry(&mut self, o: &ODOMETRY_DATA, q: &UnitQuaternion<f64>, truth: &TruthPoint) {

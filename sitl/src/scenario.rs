@@ -71,6 +71,9 @@ pub struct Scenario {
     /// Scripted faults.
     #[serde(default)]
     pub faults: Vec<Fault>,
+    /// PX4 `MAV_ODOM_LP`: stream back the ODOMETRY received (default off, as on PX4).
+    #[serde(default)]
+    pub px4_odom_loopback: bool,
 }
 
 fn default_vehicle() -> String {

@@ -23,6 +23,9 @@ pub mod id {
     pub const HIGHRES_IMU: u32 = 105;
     pub const TIMESYNC: u32 = 111;
     pub const SCALED_IMU2: u32 = 116;
+    pub const EKF_STATUS_REPORT: u32 = 193;
+    pub const ESTIMATOR_STATUS: u32 = 230;
+    pub const ODOMETRY: u32 = 331;
 }
 
 #[derive(Debug, Clone)]
@@ -61,6 +64,10 @@ impl StreamTable {
                 (id::LOCAL_POSITION_NED, us(30.0)),
                 (id::HIGHRES_IMU, imu),
                 (id::TIMESYNC, us(10.0)),
+                (id::ESTIMATOR_STATUS, us(1.0)),
+                // PX4's own estimate; with MAV_ODOM_LP = 1 the echo of the
+                // companion's (the mock sends only the echo).
+                (id::ODOMETRY, us(30.0)),
             ],
             Flavour::ArduPilot => vec![
                 (id::HEARTBEAT, us(1.0)),
@@ -73,6 +80,7 @@ impl StreamTable {
                 (id::LOCAL_POSITION_NED, us(10.0)),
                 (id::HIGHRES_IMU, None),
                 (id::SCALED_IMU2, imu),
+                (id::EKF_STATUS_REPORT, us(1.0)),
             ],
         };
         Self {

@@ -12,6 +12,11 @@
 //! Every transport runs the same streaming [`Deframer`], so partial frames are
 //! kept across reads and garbage/CRC failures are counted, never fatal. State
 //! changes (connected, lost, retrying) are logged once each, not per retry.
+//!
+//! One message outside the common dialect is read too: ArduPilot's
+//! `EKF_STATUS_REPORT` (#193), decoded by `crate::fusion` from the bytes
+//! the deframer skipped, and kept as the latest value
+//! ([`Link::ekf_status_report`]).
 
 mod serial;
 mod tcp;
@@ -28,6 +33,7 @@ use mavlink::{MavHeader, MavlinkVersion};
 use tokio::sync::mpsc;
 
 use crate::frame::{Deframer, Frame, FrameStats, MAX_FRAME_LEN};
+use crate::fusion::{EKF_STATUS_REPORT_ID, EkfStatusReport, scan_ekf_status_reports};
 pub use url::{ACCEPTED_FORMS, LinkUrl, LinkUrlError};
 
 /// One received frame and when it arrived (wall clock, UNIX µs; used only to
@@ -71,7 +77,21 @@ pub(crate) struct Shared {
     stats: Mutex<FrameStats>,
     dropped_out: AtomicU64,
     connects: AtomicU64,
+    /// The latest ArduPilot EKF_STATUS_REPORT and how many have arrived.
+    ekf_status: Mutex<(u64, Option<EkfStatusSeen>)>,
 }
+
+/// An ArduPilot `EKF_STATUS_REPORT` (outside the common dialect the deframer
+/// knows) and who sent it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfStatusSeen {
+    pub sysid: u8,
+    pub report: EkfStatusReport,
+}
+
+/// Bytes of the previous chunk kept so a frame cut across two reads can be
+/// found (the longest MAVLink frame).
+const TAIL: usize = MAX_FRAME_LEN;
 
 /// Receive side of a transport: bytes → frames → channel.
 pub(crate) struct RxSide {
@@ -80,6 +100,8 @@ pub(crate) struct RxSide {
     tx: mpsc::Sender<Received>,
     shared: Arc<Shared>,
     last_snapshot: Instant,
+    tail: [u8; TAIL],
+    tail_len: usize,
 }
 
 const CHANNEL: usize = 4096;
@@ -99,12 +121,55 @@ impl RxSide {
             tx,
             shared,
             last_snapshot: Instant::now(),
+            tail: [0; TAIL],
+            tail_len: 0,
+        }
+    }
+
+    fn ekf_status_count(&self) -> u64 {
+        self.deframer
+            .stats()
+            .unknown_ids
+            .get(&EKF_STATUS_REPORT_ID)
+            .copied()
+            .unwrap_or(0)
+    }
+
+    /// The deframer skips ids outside the common dialect; when it has just
+    /// skipped an EKF_STATUS_REPORT (about 1 Hz), find and decode it in the
+    /// bytes (the previous chunk's tail included: a stream may cut a frame).
+    fn pick_ekf_status(&mut self, before: u64, b: &[u8]) {
+        let now = self.ekf_status_count();
+        if now > before {
+            let mut joined = Vec::with_capacity(self.tail_len + b.len());
+            joined.extend_from_slice(&self.tail[..self.tail_len]);
+            joined.extend_from_slice(b);
+            let mut last = None;
+            scan_ekf_status_reports(&joined, &mut |sysid, report| {
+                last = Some(EkfStatusSeen { sysid, report })
+            });
+            if let (Some(seen), Ok(mut slot)) = (last, self.shared.ekf_status.lock()) {
+                slot.0 = now;
+                slot.1 = Some(seen);
+            }
+        }
+        // Keep the last TAIL bytes of the stream.
+        if b.len() >= TAIL {
+            self.tail.copy_from_slice(&b[b.len() - TAIL..]);
+            self.tail_len = TAIL;
+        } else {
+            let keep = self.tail_len.min(TAIL - b.len());
+            self.tail
+                .copy_within(self.tail_len - keep..self.tail_len, 0);
+            self.tail[keep..keep + b.len()].copy_from_slice(b);
+            self.tail_len = keep + b.len();
         }
     }
 
     /// Deframe `b`; the frames wait in `pending`.
     fn deframe(&mut self, b: &[u8]) {
         let arrival_unix_us = unix_now_us();
+        let before = self.ekf_status_count();
         let RxSide {
             deframer, pending, ..
         } = self;
@@ -114,6 +179,7 @@ impl RxSide {
                 frame: r.frame,
             })
         });
+        self.pick_ekf_status(before, b);
         if self.last_snapshot.elapsed() >= SNAPSHOT_EVERY {
             self.snapshot();
         }
@@ -284,6 +350,15 @@ impl Link {
     /// Outgoing frames dropped because the peer was unknown or disconnected.
     pub fn dropped_outgoing(&self) -> u64 {
         self.shared.dropped_out.load(Ordering::Relaxed)
+    }
+
+    /// The latest ArduPilot `EKF_STATUS_REPORT` and how many arrived so far.
+    pub fn ekf_status_report(&self) -> (u64, Option<EkfStatusSeen>) {
+        self.shared
+            .ekf_status
+            .lock()
+            .map(|s| *s)
+            .unwrap_or((0, None))
     }
 
     /// Successful (re)connections so far (TCP and serial).

@@ -1,6 +1,8 @@
 //! ArduPilot-style IMU messages: SCALED_IMU / SCALED_IMU2 (boot ms) and
 //! RAW_IMU (boot µs), all in ArduPilot's units — acceleration in mG, rates in
 //! mrad/s, field in mgauss — as i16 (saturating), temperature in c°C.
+//! Also EKF_STATUS_REPORT (#193), which is in the ardupilotmega dialect, not
+//! the common one we compile: built here from its documented byte layout.
 
 use mavlink::dialects::common::{MavMessage, RAW_IMU_DATA, SCALED_IMU_DATA, SCALED_IMU2_DATA};
 use nalgebra::Vector3;
@@ -29,6 +31,45 @@ pub fn scaled_fields(imu: &ImuReading, mag_gauss: &Vector3<f64>) -> [i16; 9] {
         sat(m.y),
         sat(m.z),
     ]
+}
+
+/// EKF_STATUS_REPORT message id and `crc_extra` (ardupilotmega.xml).
+pub const EKF_STATUS_REPORT_ID: u32 = 193;
+/// `crc_extra` of EKF_STATUS_REPORT.
+pub const EKF_STATUS_REPORT_CRC_EXTRA: u8 = 71;
+
+/// `EKF_STATUS_FLAGS` bits used by the mock.
+pub mod ekf_flags {
+    /// Attitude good.
+    pub const ATTITUDE: u16 = 1;
+    /// Horizontal velocity good.
+    pub const VELOCITY_HORIZ: u16 = 2;
+    /// Vertical velocity good.
+    pub const VELOCITY_VERT: u16 = 4;
+    /// Relative horizontal position good.
+    pub const POS_HORIZ_REL: u16 = 8;
+    /// Absolute horizontal position good.
+    pub const POS_HORIZ_ABS: u16 = 16;
+    /// Absolute vertical position good.
+    pub const POS_VERT_ABS: u16 = 32;
+    /// Constant-position mode: no horizontal aiding.
+    pub const CONST_POS_MODE: u16 = 128;
+    /// Predicted relative horizontal position good.
+    pub const PRED_POS_HORIZ_REL: u16 = 256;
+    /// Predicted absolute horizontal position good.
+    pub const PRED_POS_HORIZ_ABS: u16 = 512;
+}
+
+/// EKF_STATUS_REPORT payload in wire order (fields sorted by size): the
+/// five test ratios ("variances") as f32 at 0..20, `flags` u16 at 20; the
+/// `airspeed_variance` extension (f32 at 22) is sent as 0 (trimmed).
+pub fn ekf_status_report_payload(flags: u16, ratios: [f32; 5]) -> [u8; 26] {
+    let mut p = [0u8; 26];
+    for (i, r) in ratios.iter().enumerate() {
+        p[4 * i..4 * i + 4].copy_from_slice(&r.to_le_bytes());
+    }
+    p[20..22].copy_from_slice(&flags.to_le_bytes());
+    p
 }
 
 /// IMU temperature reported, c°C.

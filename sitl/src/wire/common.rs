@@ -185,6 +185,39 @@ pub fn command_ack(
     })
 }
 
+/// STATUSTEXT (one chunk: the text fits in 50 characters).
+pub fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: text.into(),
+        id: 0,
+        chunk_seq: 0,
+    })
+}
+
+/// PX4 ESTIMATOR_STATUS: which outputs are valid (no per-source bits), test
+/// ratios and 1σ position accuracies.
+pub fn estimator_status(
+    boot_us: u64,
+    flags: EstimatorStatusFlags,
+    ratios: [f32; 2],
+    pos_horiz_accuracy_m: f32,
+    pos_vert_accuracy_m: f32,
+) -> MavMessage {
+    MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
+        time_usec: boot_us,
+        vel_ratio: ratios[0],
+        pos_horiz_ratio: ratios[1],
+        pos_vert_ratio: ratios[1],
+        mag_ratio: 0.1,
+        hagl_ratio: 0.0,
+        tas_ratio: 0.0,
+        pos_horiz_accuracy: pos_horiz_accuracy_m,
+        pos_vert_accuracy: pos_vert_accuracy_m,
+        flags,
+    })
+}
+
 /// MESSAGE_INTERVAL (answer to MAV_CMD_GET_MESSAGE_INTERVAL): −1 = off.
 pub fn message_interval(message_id: u32, interval_us: i32) -> MavMessage {
     MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {

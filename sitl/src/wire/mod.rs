@@ -49,6 +49,42 @@ impl FrameWriter {
     }
 }
 
+impl FrameWriter {
+    /// Append one MAVLink 2 frame of a message outside the common dialect
+    /// (e.g. ArduPilot's EKF_STATUS_REPORT), from its payload and `crc_extra`.
+    /// Trailing zero bytes are trimmed, as MAVLink 2 senders do.
+    pub fn encode_raw_into(
+        &mut self,
+        msgid: u32,
+        crc_extra: u8,
+        payload: &[u8],
+        out: &mut Vec<u8>,
+    ) {
+        let mut len = payload.len().min(255);
+        while len > 1 && payload[len - 1] == 0 {
+            len -= 1;
+        }
+        let start = out.len();
+        let id = msgid.to_le_bytes();
+        out.extend_from_slice(&[
+            0xFD,
+            len as u8,
+            0,
+            0,
+            self.seq,
+            SYSTEM_ID,
+            COMPONENT_ID,
+            id[0],
+            id[1],
+            id[2],
+        ]);
+        out.extend_from_slice(&payload[..len]);
+        let crc = mavlink::calculate_crc(&out[start + 1..], crc_extra);
+        out.extend_from_slice(&crc.to_le_bytes());
+        self.seq = self.seq.wrapping_add(1);
+    }
+}
+
 /// A message received from the companion.
 #[derive(Debug, Clone)]
 pub struct Received {
@@ -119,6 +155,14 @@ pub fn parse_datagram(buf: &[u8], stats: &mut RxStats, out: &mut Vec<Received>) 
         let payload = &f[hdr..hdr + len as usize];
         let crc_got = u16::from_le_bytes([f[hdr + len as usize], f[hdr + len as usize + 1]]);
         let extra = MavMessage::extra_crc(id);
+        if extra == 0 && MavMessage::default_message_from_id(id).is_none() {
+            // Outside the common dialect (e.g. our own EKF_STATUS_REPORT):
+            // its CRC cannot be checked, so its length is not trusted
+            // either; count it and resynchronise on the next byte.
+            stats.unknown_or_bad += 1;
+            i += 1;
+            continue;
+        }
         let crc = mavlink::calculate_crc(&f[1..hdr + len as usize], extra);
         if crc != crc_got {
             stats.crc_errors += 1;
