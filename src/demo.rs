@@ -2,13 +2,12 @@
 //! (the separate `mavnav-sitl` crate, which shares no code with the
 //! estimator) and mavnav talking over real UDP sockets on loopback.
 
-use std::io::IsTerminal;
-
 use mavnav_sitl::{Flavour, LinkEndpoint, LiveScore, RunOptions, Scenario};
 
 use crate::config::Config;
 use crate::link::LinkUrl;
 use crate::live::{LiveReport, RunLimits, run_live};
+use crate::status_line::StatusLine;
 
 /// Result of a demo run: the mock's score against truth and our report.
 pub struct DemoResult {
@@ -80,20 +79,17 @@ pub async fn run_demo_with(
     let printer = show_status.then(|| {
         let mut score_rx = score_rx.clone();
         let report_rx = report_rx.clone();
-        let tty = std::io::stderr().is_terminal();
         tokio::spawn(async move {
+            let mut out = StatusLine::stderr();
             while score_rx.changed().await.is_ok() {
                 let line = format!(
                     "{} | {}",
                     score_rx.borrow().status_line(),
                     report_rx.borrow().status_line()
                 );
-                if tty {
-                    eprint!("\r{line}\x1b[K");
-                } else {
-                    eprintln!("{line}");
-                }
+                out.show(&line);
             }
+            out.finish();
         })
     });
     let url: LinkUrl = format!("udpout:127.0.0.1:{port}").parse()?;
@@ -111,8 +107,8 @@ pub async fn run_demo_with(
     .await?;
     let score = mock.await??;
     if let Some(p) = printer {
-        p.abort();
-        eprintln!();
+        // The mock's status sender is gone with it: the printer ends by itself.
+        let _ = p.await;
     }
     Ok(DemoResult { score, report })
 }

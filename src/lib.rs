@@ -22,6 +22,7 @@ pub mod output;
 pub mod pipeline;
 pub mod replay;
 pub mod sample;
+pub mod status_line;
 pub mod timeline;
 pub mod timesync;
 pub mod tlog;

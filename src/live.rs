@@ -30,6 +30,7 @@ use crate::output::odometry::{
 };
 use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
+use crate::status_line::StatusLine;
 use crate::timesync::{BootClock, answer};
 
 /// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, ESTIMATOR_STATUS,
@@ -194,7 +195,8 @@ impl LiveReport {
 pub struct RunLimits {
     /// Stop after this long (wall clock).
     pub duration: Option<Duration>,
-    /// Print the status line to stderr once per second.
+    /// The status line on stderr once per second (redrawn in place on a
+    /// terminal, a line per second otherwise: `crate::status_line`).
     pub status_to_stderr: bool,
     /// Stop when this becomes `true` (the demo stops with the mock autopilot).
     pub stop: Option<tokio::sync::watch::Receiver<bool>>,
@@ -314,6 +316,7 @@ pub async fn run_live(
     let mut out_records: Vec<SentRecord> = Vec::with_capacity(8);
     let mut stop = limits.stop.clone();
     let mut fusion = FusionMonitor::default();
+    let mut status_line = limits.status_to_stderr.then(StatusLine::stderr);
 
     loop {
         let sleep_until = deadline.unwrap_or(start + Duration::from_secs(u32::MAX as u64));
@@ -340,8 +343,8 @@ pub async fn run_live(
                     info!(fusion = now_seen.fusion.name(), why = %now_seen.why, "fusion by the autopilot");
                 }
                 report.fusion = now_seen;
-                if limits.status_to_stderr {
-                    eprintln!("{}", report.status_line());
+                if let Some(sl) = status_line.as_mut() {
+                    sl.show(&report.status_line());
                 }
                 if let Some(tx) = &limits.status {
                     // The log stays out of the once-a-second copy.
@@ -511,6 +514,10 @@ pub async fn run_live(
                 }
             }
         }
+    }
+    if let Some(sl) = status_line.as_mut() {
+        sl.show(&report.status_line());
+        sl.finish();
     }
     report.autopilot = sender.preset;
     if let (n, Some(seen)) = link.ekf_status_report()
