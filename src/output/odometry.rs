@@ -9,6 +9,13 @@
 //!   `MAV_FRAME_LOCAL_FRD` (its handler accepts only LOCAL_FRD with
 //!   BODY_FRD; it reads the axes as NED). `child_frame_id = MAV_FRAME_BODY_FRD`
 //!   in both, so the velocity is sent in body axes.
+//!   What LOCAL_FRD means here: MAVLink defines it as an earth-fixed frame
+//!   whose forward axis is the vehicle's heading (at its origin); AP_VisualOdom
+//!   takes x, y, z as north, east, down (after `VISO_ORIENT`), so under that id
+//!   we send the same north-aligned NED axes, and `q` is body → NED in both
+//!   presets. `tests/loopback.rs` (figure-eight, both flavours) checks it:
+//!   the mock rotates the body velocity by the received `q` and gets its true
+//!   NED velocity.
 //! - Covariances: 21-element upper triangle, row-major, of the 6×6 matrix
 //!   (x, y, z, roll, pitch, yaw) and (vx, vy, vz, rollspeed, pitchspeed,
 //!   yawspeed); NaN in the first element when unknown.
