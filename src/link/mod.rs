@@ -402,3 +402,64 @@ pub fn list_ports() -> Result<Vec<PortInfo>, serialport::Error> {
     v.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(v)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::{HEARTBEAT_DATA, MavMessage};
+
+    fn heartbeat(seq: u8) -> Vec<u8> {
+        let mut v = vec![];
+        let h = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        };
+        crate::frame::encode_frame(
+            MavlinkVersion::V2,
+            h,
+            &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
+            &mut v,
+        );
+        v
+    }
+
+    /// An EKF_STATUS_REPORT frame from system 1 (flags 0x1f, position ratio 0.25).
+    fn ekf_status() -> Vec<u8> {
+        let mut p = vec![];
+        for r in [0.1f32, 0.25, 0.3, 0.05, 0.0] {
+            p.extend_from_slice(&r.to_le_bytes());
+        }
+        p.extend_from_slice(&0x1fu16.to_le_bytes());
+        let mut f = vec![0xFD, p.len() as u8, 0, 0, 7, 1, 1, 193, 0, 0];
+        f.extend_from_slice(&p);
+        let crc = mavlink::calculate_crc(&f[1..], crate::fusion::EKF_STATUS_REPORT_CRC_EXTRA);
+        f.extend_from_slice(&crc.to_le_bytes());
+        f
+    }
+
+    /// The report is found however a stream cuts it, and the common-dialect
+    /// frames around it still go through.
+    #[test]
+    fn ekf_status_report_is_picked_up_across_any_chunking() {
+        let mut stream = heartbeat(0);
+        stream.extend_from_slice(&ekf_status());
+        stream.extend_from_slice(&heartbeat(1));
+        for chunk in 1..=stream.len() {
+            let (tx, _rx) = mpsc::channel(16);
+            let shared = Arc::new(Shared::default());
+            let mut side = RxSide::new("test".into(), tx, shared.clone());
+            for c in stream.chunks(chunk) {
+                side.deframe(c);
+            }
+            let (n, seen) = *shared.ekf_status.lock().unwrap();
+            assert_eq!(n, 1, "chunk {chunk}");
+            let seen = seen.expect("decoded");
+            assert_eq!(seen.sysid, 1);
+            assert_eq!(seen.report.flags, 0x1f);
+            assert_eq!(seen.report.pos_horiz_variance, 0.25);
+            // Both heartbeats wait for the transport task's flush.
+            assert_eq!(side.pending.len(), 2, "chunk {chunk}");
+        }
+    }
+}
