@@ -45,6 +45,15 @@ fn px4_flavour_full_survey_is_accepted_by_px4_rules_and_accurate() {
     assert!(e.yaw_deg.rms() < 2.0, "yaw {}", e.yaw_deg.rms());
     assert!(e.vel_mps.rms() < 0.1, "vel {}", e.vel_mps.rms());
     assert!(r.report.timesync_answers > 100);
+    // PX4 streams its own ODOMETRY (MAV_ODOM_LP off): not taken for an echo of ours.
+    assert_eq!(r.report.odometry_echoes, 0);
+    assert_eq!(
+        r.report.fusion.fusion,
+        mavnav::fusion::Fusion::Unknown,
+        "{}",
+        r.report.fusion
+    );
+    assert!(r.report.fusion.why.contains("no ODOMETRY echo"));
 }
 
 #[test]

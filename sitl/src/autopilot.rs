@@ -402,7 +402,7 @@ impl Autopilot {
                 self.send(&m, t, out);
             }
             self.send_periodic(t, boot_us, imu_tol, &onboard, out);
-            self.send_ekf_status(t, boot_us, imu_tol, faults.gps_outage, out);
+            self.send_ekf_status(t, boot_us, imu_tol, faults.gps_outage, &onboard, out);
         }
         Some(TickInfo {
             t_s: t,
@@ -506,6 +506,7 @@ impl Autopilot {
         boot_us: u64,
         tol: u64,
         gps_outage: bool,
+        onboard: &crate::sensors::onboard::OnboardEstimate,
         out: &mut impl FnMut(f64, &[u8]),
     ) {
         use mavlink::dialects::common::{EstimatorStatusFlags as F, MavSeverity};
@@ -587,12 +588,18 @@ impl Autopilot {
                     );
                     self.send(&m, t, out);
                 }
-                if self.sc.px4_odom_loopback
-                    && self.echo.is_some()
-                    && self.streams.due(id::ODOMETRY, boot_us, tol)
-                    && let Some(e) = self.echo.take()
-                {
-                    self.send(&MavMessage::ODOMETRY(e), t, out);
+                // ODOMETRY (30 Hz in PX4's onboard mode): its own estimate, or
+                // with MAV_ODOM_LP the echo of the last one received.
+                if self.sc.px4_odom_loopback {
+                    if self.echo.is_some()
+                        && self.streams.due(id::ODOMETRY, boot_us, tol)
+                        && let Some(e) = self.echo.take()
+                    {
+                        self.send(&MavMessage::ODOMETRY(e), t, out);
+                    }
+                } else if self.streams.due(id::ODOMETRY, boot_us, tol) {
+                    let m = common::odometry(boot_us, onboard);
+                    self.send(&m, t, out);
                 }
             }
         }
@@ -764,6 +771,9 @@ mod tests {
         assert_eq!(count(&msgs, "SCALED_IMU"), 0);
         assert!((9..=11).contains(&count(&msgs, "GPS_RAW_INT")));
         assert!(count(&msgs, "TIMESYNC") >= 19);
+        // Its own estimate as ODOMETRY (MAV_ODOM_LP off) and ESTIMATOR_STATUS.
+        assert_eq!(count(&msgs, "ODOMETRY"), 60);
+        assert_eq!(count(&msgs, "ESTIMATOR_STATUS"), 2);
         let (mut mag, mut baro) = (0, 0);
         for m in &msgs {
             if let MavMessage::HIGHRES_IMU(h) = &m.msg {

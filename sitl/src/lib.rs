@@ -43,8 +43,9 @@
 //!   TIMESYNC requests 10 Hz (id 111 can be sped up to the IMU rate with
 //!   SET_MESSAGE_INTERVAL, which makes PX4's 500-exchange convergence quick).
 //!   ESTIMATOR_STATUS 1 Hz (valid-output flags only: PX4 names no fused
-//!   sources over MAVLink); with `px4_odom_loopback` (PX4 `MAV_ODOM_LP`) the
-//!   echo of each accepted ODOMETRY, restamped on PX4's TIMESYNC clock, at 30 Hz.
+//!   sources over MAVLink); ODOMETRY 30 Hz: its own estimate, or with
+//!   `px4_odom_loopback` (PX4 `MAV_ODOM_LP`) the echo of the last accepted
+//!   one, restamped on PX4's TIMESYNC clock.
 //! - ArduPilot (`MAV_AUTOPILOT_ARDUPILOTMEGA`): SCALED_IMU, RAW_IMU (IMU 1) and
 //!   SCALED_IMU2 (IMU 2, independent errors) at 50 Hz in mG / mrad/s / mgauss;
 //!   SCALED_PRESSURE 50 Hz; GPS_RAW_INT per fix with `time_usec` = UNIX µs of

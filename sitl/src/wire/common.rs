@@ -158,6 +158,39 @@ pub fn local_position_ned(boot_us: u64, e: &OnboardEstimate) -> MavMessage {
     })
 }
 
+/// ODOMETRY of the autopilot's own estimate (PX4 streams it in onboard
+/// mode): LOCAL_NED pose, BODY_FRD velocity, no covariance (NaN).
+pub fn odometry(boot_us: u64, e: &OnboardEstimate) -> MavMessage {
+    let q = e.q_nb.into_inner();
+    let p = e.pos_ned_m;
+    let v_b = e.q_nb.inverse() * e.vel_ned_mps;
+    let w = e.rates_b_radps;
+    let mut pose_covariance = [0f32; 21];
+    pose_covariance[0] = f32::NAN;
+    let mut velocity_covariance = [0f32; 21];
+    velocity_covariance[0] = f32::NAN;
+    MavMessage::ODOMETRY(ODOMETRY_DATA {
+        time_usec: boot_us,
+        frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+        child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        q: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+        vx: v_b.x as f32,
+        vy: v_b.y as f32,
+        vz: v_b.z as f32,
+        rollspeed: w.x as f32,
+        pitchspeed: w.y as f32,
+        yawspeed: w.z as f32,
+        pose_covariance,
+        velocity_covariance,
+        reset_counter: 0,
+        estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_AUTOPILOT,
+        quality: 100,
+    })
+}
+
 /// TIMESYNC (request: tc1 = 0; response: tc1 = our clock).
 pub fn timesync(tc1: i64, ts1: i64, target_system: u8, target_component: u8) -> MavMessage {
     MavMessage::TIMESYNC(TIMESYNC_DATA {
