@@ -164,3 +164,50 @@ fn decoding_a_real_tlog_twice_gives_identical_bytes() {
     assert!(x.len() > 100_000);
     assert_eq!(x, y);
 }
+
+/// The real ArduCopter firmware's EKF_STATUS_REPORT (ardupilotmega #193),
+/// decoded from its byte layout without that dialect: the same messages and
+/// flags pymavlink reads with the ardupilotmega dialect (1215 reports; flags
+/// 0 ×2, 0x0a7 ×179, 0x33f ×1024, 0x400 ×10; the largest position ratio
+/// 0.117). Its STATUSTEXTs say "EKF3 IMU1 is using GPS", not external nav:
+/// the fusion answer must not be "yes".
+#[test]
+fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
+    let Some(dir) = data_dir() else {
+        println!(
+            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
+        );
+        return;
+    };
+    let path = dir.join("sitl-ardupilot/sitl_ardupilot_flight.tlog");
+    let Ok(bytes) = std::fs::read(&path) else {
+        println!("SKIPPED: {} not found", path.display());
+        return;
+    };
+    let mut flags = std::collections::BTreeMap::new();
+    let mut max_pos_ratio = 0f32;
+    let mut monitor = mavnav::fusion::FusionMonitor::default();
+    mavnav::fusion::scan_ekf_status_reports(&bytes, &mut |sysid, r| {
+        assert_eq!(sysid, 1);
+        *flags.entry(r.flags).or_insert(0u32) += 1;
+        max_pos_ratio = max_pos_ratio.max(r.pos_horiz_variance);
+        monitor.on_ekf_status_report(r);
+    });
+    assert_eq!(
+        flags.into_iter().collect::<Vec<_>>(),
+        vec![(0, 2), (0x0a7, 179), (0x33f, 1024), (0x400, 10)]
+    );
+    assert!((max_pos_ratio - 0.117_175).abs() < 1e-5, "{max_pos_ratio}");
+    let mut d = mavnav::frame::Deframer::tlog(path.display().to_string());
+    let mut texts = 0;
+    d.push(&bytes, &mut |rec| {
+        if let Ok(MavMessage::STATUSTEXT(s)) = rec.frame.parse() {
+            texts += 1;
+            monitor.on_statustext(s.text.to_str().unwrap_or_default());
+        }
+    });
+    assert!(texts > 5);
+    let seen = monitor.seen(Some(mavnav::output::odometry::FramePreset::ArduPilot));
+    println!("fusion seen: {seen}");
+    assert_eq!(seen.fusion, mavnav::fusion::Fusion::Unknown, "{seen}");
+}
