@@ -2,7 +2,8 @@
 //! tells counts, and the answer says which evidence it rests on:
 //!
 //! - ArduPilot: EKF3 announces `STATUSTEXT` "EKF3 IMU0 is using external nav
-//!   data" when it starts fusing the external-navigation source (yes), and
+//!   data" when it starts fusing the external-navigation source (yes; "EKF3
+//!   IMU0 stopped aiding" after it: no), and
 //!   streams `EKF_STATUS_REPORT` (#193, ardupilotmega dialect): its flags
 //!   say whether the EKF has a position/velocity solution at all
 //!   (constant-position mode or uninitialised while we send accepted
@@ -166,8 +167,10 @@ const ECHO_RING: usize = 64;
 /// Evidence gathered from the autopilot's messages.
 #[derive(Debug, Clone)]
 pub struct FusionMonitor {
-    /// The "is using external nav data" text, when seen.
+    /// The "is using external nav data" text, when seen (and not stopped since).
     using_ext_nav_text: Option<String>,
+    /// "EKFn IMUm stopped aiding" after it: all aiding lost.
+    stopped_text: Option<String>,
     ekf_status: Option<EkfStatusReport>,
     ekf_status_count: u64,
     estimator_status: Option<(EstimatorStatusFlags, f32)>,
@@ -187,6 +190,7 @@ impl Default for FusionMonitor {
     fn default() -> Self {
         FusionMonitor {
             using_ext_nav_text: None,
+            stopped_text: None,
             ekf_status: None,
             ekf_status_count: 0,
             estimator_status: None,
@@ -213,11 +217,14 @@ fn odom_key(o: &ODOMETRY_DATA) -> [f32; 7] {
 impl FusionMonitor {
     /// A STATUSTEXT from the autopilot.
     pub fn on_statustext(&mut self, text: &str) {
-        if text
-            .to_ascii_lowercase()
-            .contains("is using external nav data")
-        {
-            self.using_ext_nav_text = Some(text.trim_end_matches('\0').to_string());
+        let lower = text.to_ascii_lowercase();
+        let text = text.trim_end_matches('\0').to_string();
+        if lower.contains("is using external nav data") {
+            self.using_ext_nav_text = Some(text);
+            self.stopped_text = None;
+        } else if lower.contains("stopped aiding") {
+            self.using_ext_nav_text = None;
+            self.stopped_text = Some(text);
         }
     }
 
@@ -298,6 +305,12 @@ impl FusionMonitor {
     fn ardupilot(&self) -> (Fusion, String) {
         if let Some(t) = &self.using_ext_nav_text {
             return (Fusion::Yes, format!("STATUSTEXT \"{t}\""));
+        }
+        if let Some(t) = &self.stopped_text {
+            return (
+                Fusion::No,
+                format!("STATUSTEXT \"{t}\": the EKF has no aiding source"),
+            );
         }
         let Some(r) = self.ekf_status else {
             return (
@@ -481,6 +494,10 @@ mod tests {
         let s = m.seen(Some(FramePreset::ArduPilot));
         assert_eq!(s.fusion, Fusion::Yes);
         assert!(s.why.contains("EKF3 IMU0"), "{s}");
+        m.on_statustext("EKF3 IMU0 stopped aiding");
+        assert_eq!(m.seen(Some(FramePreset::ArduPilot)).fusion, Fusion::No);
+        m.on_statustext("EKF3 IMU0 is using external nav data");
+        assert_eq!(m.seen(Some(FramePreset::ArduPilot)).fusion, Fusion::Yes);
         // PX4: never "yes"; the echo is recognised, PX4's own estimate is not an echo.
         m.on_autopilot_odometry(&odom(7_000_000, 199.0));
         m.on_autopilot_odometry(&odom(7_000_000, 199.5));

@@ -228,6 +228,12 @@ fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f64)> {
     v.push((29, o.baro_rate_hz)); // SCALED_PRESSURE
     v.push((24, o.gps_rate_hz)); // GPS_RAW_INT
     v.push((2, 1.0)); // SYSTEM_TIME
+    // What tells whether our estimate is fused (`crate::fusion`); ArduPilot
+    // streams EKF_STATUS_REPORT in SRn_EXTRA3, off by default on many ports.
+    v.push(match preset {
+        FramePreset::Px4 => (230, 1.0),       // ESTIMATOR_STATUS
+        FramePreset::ArduPilot => (193, 1.0), // EKF_STATUS_REPORT
+    });
     if o.timesync_rate_hz > 0.0 {
         v.push((111, o.timesync_rate_hz)); // TIMESYNC (faster convergence where supported)
     }

@@ -520,6 +520,19 @@ impl Autopilot {
         let o = &self.sc.onboard;
         match self.flavour {
             Flavour::ArduPilot => {
+                if self.ext_nav.announced && !fused {
+                    // The source timed out: with GPS gone too, EKF3 says so.
+                    self.ext_nav.announced = false;
+                    if !aided {
+                        for imu in 0..2 {
+                            let m = common::statustext(
+                                MavSeverity::MAV_SEVERITY_INFO,
+                                &format!("EKF3 IMU{imu} stopped aiding"),
+                            );
+                            self.send(&m, t, out);
+                        }
+                    }
+                }
                 if fused && !self.ext_nav.announced {
                     self.ext_nav.announced = true;
                     // One message per EKF3 core (one per IMU: the mock has two).
@@ -928,6 +941,78 @@ mod tests {
             }
         }
         assert!(checked >= 10);
+    }
+
+    /// ArduPilot: accepted estimates for 1 s → "is using external nav data"
+    /// (once per EKF core); they stop while GPS is out → "stopped aiding";
+    /// EKF_STATUS_REPORT shows the horizontal solution come and go.
+    #[test]
+    fn ardupilot_announces_external_nav_and_its_loss() {
+        use mavlink::dialects::common::{MavEstimatorType, MavFrame, ODOMETRY_DATA};
+        let mut sc = Scenario::load("survey").unwrap();
+        sc.faults = vec![Fault::GpsOutage {
+            start_s: 0.0,
+            end_s: 100.0,
+        }];
+        let mut ap = Autopilot::new(&sc, Flavour::ArduPilot).unwrap();
+        let mut w = FrameWriter::default();
+        let mut texts = vec![];
+        let mut ekf_flags = vec![];
+        let sink = |bytes: &[u8], texts: &mut Vec<String>, flags: &mut Vec<u16>| {
+            let mut out = vec![];
+            parse_datagram(bytes, &mut RxStats::default(), &mut out);
+            for m in out {
+                if let MavMessage::STATUSTEXT(s) = m.msg {
+                    texts.push(s.text.to_str().unwrap().to_string());
+                }
+            }
+            // EKF_STATUS_REPORT: flags at payload offset 20.
+            if bytes.len() >= 10 && bytes[0] == 0xFD && bytes[7] == 193 {
+                let p = &bytes[10..10 + bytes[1] as usize];
+                let mut b = [0u8; 26];
+                b[..p.len()].copy_from_slice(p);
+                flags.push(u16::from_le_bytes([b[20], b[21]]));
+            }
+        };
+        for k in 0..(4.0 * ap.rate_hz()) as u64 {
+            let t = k as f64 / ap.rate_hz();
+            let mut frames: Vec<Vec<u8>> = vec![];
+            ap.step(&mut |_, b: &[u8]| frames.push(b.to_vec()));
+            // Estimates at 25 Hz for the first 2.5 s, then nothing.
+            if k % 2 == 0 && t < 2.5 {
+                let o = MavMessage::ODOMETRY(ODOMETRY_DATA {
+                    time_usec: ap.boot_us_at(t),
+                    q: [1.0, 0.0, 0.0, 0.0],
+                    frame_id: MavFrame::MAV_FRAME_LOCAL_FRD,
+                    child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+                    estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO,
+                    quality: 80,
+                    ..ODOMETRY_DATA::default()
+                });
+                ap.handle(&w.encode(&o), t, &mut |_, b: &[u8]| frames.push(b.to_vec()));
+            }
+            for f in frames {
+                sink(&f, &mut texts, &mut ekf_flags);
+            }
+        }
+        assert_eq!(
+            texts,
+            vec![
+                "EKF3 IMU0 is using external nav data",
+                "EKF3 IMU1 is using external nav data",
+                "EKF3 IMU0 stopped aiding",
+                "EKF3 IMU1 stopped aiding"
+            ]
+        );
+        use crate::wire::ardupilot::ekf_flags::*;
+        assert_eq!(ekf_flags.len(), 4, "1 Hz");
+        assert_ne!(
+            ekf_flags[0] & CONST_POS_MODE,
+            0,
+            "GPS out, nothing fused yet"
+        );
+        assert_ne!(ekf_flags[2] & POS_HORIZ_ABS, 0, "external nav fused");
+        assert_ne!(ekf_flags[3] & CONST_POS_MODE, 0, "lost again");
     }
 
     #[test]
