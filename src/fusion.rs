@@ -171,6 +171,10 @@ pub struct FusionMonitor {
     using_ext_nav_text: Option<String>,
     /// "EKFn IMUm stopped aiding" after it: all aiding lost.
     stopped_text: Option<String>,
+    /// Which run of valid estimates the announcement came in (see `run`).
+    using_run: u64,
+    /// Runs of valid estimates without a gap over the autopilots' timeout.
+    run: u64,
     ekf_status: Option<EkfStatusReport>,
     ekf_status_count: u64,
     estimator_status: Option<(EstimatorStatusFlags, f32)>,
@@ -191,6 +195,8 @@ impl Default for FusionMonitor {
         FusionMonitor {
             using_ext_nav_text: None,
             stopped_text: None,
+            using_run: 0,
+            run: 0,
             ekf_status: None,
             ekf_status_count: 0,
             estimator_status: None,
@@ -221,6 +227,7 @@ impl FusionMonitor {
         let text = text.trim_end_matches('\0').to_string();
         if lower.contains("is using external nav data") {
             self.using_ext_nav_text = Some(text);
+            self.using_run = self.run;
             self.stopped_text = None;
         } else if lower.contains("stopped aiding") {
             self.using_ext_nav_text = None;
@@ -265,6 +272,7 @@ impl FusionMonitor {
                 o.time_usec < self.last_sent_us || o.time_usec - self.last_sent_us > 300_000
             }) {
                 self.sending_since_us = Some(o.time_usec);
+                self.run += 1;
             }
             self.last_sent_us = o.time_usec;
         } else {
@@ -304,7 +312,17 @@ impl FusionMonitor {
 
     fn ardupilot(&self) -> (Fusion, String) {
         if let Some(t) = &self.using_ext_nav_text {
-            return (Fusion::Yes, format!("STATUSTEXT \"{t}\""));
+            // ArduPilot drops the source after 300 ms without valid data and
+            // announces again when it takes it back up.
+            if self.using_run == self.run && self.sending_since_us.is_some() {
+                return (Fusion::Yes, format!("STATUSTEXT \"{t}\""));
+            }
+            return (
+                Fusion::Unknown,
+                format!(
+                    "STATUSTEXT \"{t}\" came before our valid estimates paused for over 300 ms; not announced again since"
+                ),
+            );
         }
         if let Some(t) = &self.stopped_text {
             return (
@@ -510,6 +528,13 @@ mod tests {
             ..Default::default()
         });
         assert_eq!(m.seen(Some(FramePreset::Px4)).fusion, Fusion::No);
+        // Our estimates pause (invalid, then a new run): the old announcement is stale.
+        m.on_sent(&odom(8_000_000, 1.0), false);
+        m.on_sent(&odom(8_033_000, 1.0), true);
+        let s = m.seen(Some(FramePreset::ArduPilot));
+        assert_eq!(s.fusion, Fusion::Unknown, "{s}");
+        m.on_statustext("EKF3 IMU0 is using external nav data");
+        assert_eq!(m.seen(Some(FramePreset::ArduPilot)).fusion, Fusion::Yes);
         m.reboot();
         assert_eq!(m.seen(Some(FramePreset::ArduPilot)).fusion, Fusion::Unknown);
     }
