@@ -82,10 +82,11 @@ pub async fn run_demo_with(
         tokio::spawn(async move {
             let mut out = StatusLine::stderr();
             while score_rx.changed().await.is_ok() {
+                // mavnav's side first (a narrow terminal cuts the end).
                 let line = format!(
-                    "{} | {}",
-                    score_rx.borrow().status_line(),
-                    report_rx.borrow().status_line()
+                    "{} || mock: {}",
+                    report_rx.borrow().status_line(),
+                    score_rx.borrow().status_line()
                 );
                 out.show(&line);
             }

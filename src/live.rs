@@ -174,18 +174,19 @@ impl LiveReport {
                 .unwrap_or_else(|| "-".into())
         };
         format!(
-            "{:<14} imu {:>7} ({:.0} Hz) gps {:>5} | sent {:>6} | latency p50 {} ms p99 {} ms | acks {}/{} | resets {} | fusion seen: {}",
+            // Most important first: a narrow terminal cuts the end.
+            "{:<14} | fusion seen: {:<7} | sent {:>6} | latency p50 {} ms p99 {} ms | imu {:>7} ({:.0} Hz) gps {:>5} | acks {}/{} | resets {}",
             self.mode.map(|m| m.name()).unwrap_or("no data"),
-            self.samples[0],
-            self.rate_hz(0).unwrap_or(0.0),
-            self.samples[3],
+            self.fusion.fusion.name(),
             self.sent,
             p(0.5),
             p(0.99),
+            self.samples[0],
+            self.rate_hz(0).unwrap_or(0.0),
+            self.samples[3],
             self.acks_accepted,
             self.stream_requests,
-            self.resets,
-            self.fusion.fusion.name()
+            self.resets
         )
     }
 }
