@@ -254,8 +254,9 @@ fn assert_covariance_is_the_filters(r: &mavnav::demo::DemoResult) {
         got.len()
     );
     // Truth errors against the claimed σ. Measured (figure-eight, 10×):
-    // PX4 ≥ 97% within 3σ on every axis but roll (87%: overconfident in
-    // the turn reversals); ArduPilot (50 Hz IMU) ≥ 95% but body vy (65%).
+    // PX4 ≥ 97% within 3σ on every axis but roll (87–92%: overconfident in
+    // the turn reversals); ArduPilot (50 Hz IMU) ≥ 90% but body vy (65%: in
+    // the turns its velocity fits the truth 10–20 ms later than time_usec).
     // A σ ten times too small would put ~25% inside: the bounds catch that.
     let k = &r.score.estimates.consistency;
     assert!(k.n > 1500, "{} scored", k.n);
