@@ -2,18 +2,32 @@
 //! (the separate `mavnav-sitl` crate, which shares no code with the
 //! estimator) and mavnav talking over real UDP sockets on loopback.
 
-use std::io::IsTerminal;
-
 use mavnav_sitl::{Flavour, LinkEndpoint, LiveScore, RunOptions, Scenario};
 
 use crate::config::Config;
 use crate::link::LinkUrl;
 use crate::live::{LiveReport, RunLimits, run_live};
+use crate::status_line::StatusLine;
 
 /// Result of a demo run: the mock's score against truth and our report.
 pub struct DemoResult {
     pub score: LiveScore,
     pub report: LiveReport,
+}
+
+/// How to run a demo beyond the scenario and flavour.
+#[derive(Debug, Clone, Default)]
+pub struct DemoOptions {
+    /// Simulated seconds per wall-clock second.
+    pub speed: f64,
+    /// Simulated time to run (default: the whole scenario).
+    pub duration_s: Option<f64>,
+    /// Status line on stderr.
+    pub show_status: bool,
+    /// Both sides keep what each ODOMETRY claimed about its covariance: the
+    /// mock what arrived (`score.estimates.covariance_log`), mavnav the
+    /// filter's standard deviations (`report.sent_log`).
+    pub record_covariance: bool,
 }
 
 /// The mock autopilot on `udpin:127.0.0.1:0`, mavnav on `udpout:` to it;
@@ -27,6 +41,23 @@ pub async fn run_demo(
     duration_s: Option<f64>,
     show_status: bool,
 ) -> anyhow::Result<DemoResult> {
+    let opts = DemoOptions {
+        speed,
+        duration_s,
+        show_status,
+        record_covariance: false,
+    };
+    run_demo_with(cfg, scenario, flavour, &opts).await
+}
+
+/// [`run_demo`] with all the options.
+pub async fn run_demo_with(
+    cfg: &Config,
+    scenario: &Scenario,
+    flavour: Flavour,
+    o: &DemoOptions,
+) -> anyhow::Result<DemoResult> {
+    let (speed, duration_s, show_status) = (o.speed, o.duration_s, o.show_status);
     let ep = LinkEndpoint::open("udpin:127.0.0.1:0").await?;
     let port = ep.local_addr()?.port();
     let (score_tx, score_rx) = tokio::sync::watch::channel(LiveScore::default());
@@ -37,6 +68,7 @@ pub async fn run_demo(
         duration_s,
         status: Some(score_tx),
         wait_for_peer_s: 10.0,
+        record_covariance: o.record_covariance,
     };
     let sc = scenario.clone();
     let mock = tokio::spawn(async move {
@@ -47,20 +79,18 @@ pub async fn run_demo(
     let printer = show_status.then(|| {
         let mut score_rx = score_rx.clone();
         let report_rx = report_rx.clone();
-        let tty = std::io::stderr().is_terminal();
         tokio::spawn(async move {
+            let mut out = StatusLine::stderr();
             while score_rx.changed().await.is_ok() {
+                // mavnav's side first (a narrow terminal cuts the end).
                 let line = format!(
-                    "{} | {}",
-                    score_rx.borrow().status_line(),
-                    report_rx.borrow().status_line()
+                    "{} || mock: {}",
+                    report_rx.borrow().status_line(),
+                    score_rx.borrow().status_line()
                 );
-                if tty {
-                    eprint!("\r{line}\x1b[K");
-                } else {
-                    eprintln!("{line}");
-                }
+                out.show(&line);
             }
+            out.finish();
         })
     });
     let url: LinkUrl = format!("udpout:127.0.0.1:{port}").parse()?;
@@ -72,13 +102,14 @@ pub async fn run_demo(
             status_to_stderr: false,
             stop: Some(stop_rx),
             status: Some(report_tx),
+            record_sent: o.record_covariance,
         },
     )
     .await?;
     let score = mock.await??;
     if let Some(p) = printer {
-        p.abort();
-        eprintln!();
+        // The mock's status sender is gone with it: the printer ends by itself.
+        let _ = p.await;
     }
     Ok(DemoResult { score, report })
 }

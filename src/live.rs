@@ -9,7 +9,9 @@
 //! MAV_CMD_SET_MESSAGE_INTERVAL stream requests on connect and after a
 //! reboot with their COMMAND_ACKs counted, rate-limited STATUSTEXT on state
 //! changes, the latency from an IMU sample's arrival to the estimate leaving
-//! (p50/p99), and a one-line status once per second.
+//! (p50/p99), whether the autopilot fuses the estimate (`crate::fusion`:
+//! STATUSTEXT, EKF_STATUS_REPORT, ESTIMATOR_STATUS, the ODOMETRY echo), and
+//! a one-line status once per second.
 
 use std::time::{Duration, Instant};
 
@@ -21,16 +23,19 @@ use tracing::{info, warn};
 
 use crate::config::Config;
 use crate::estimator::{Estimate, Estimator, NavMode, ResetReason};
+use crate::fusion::{FusionMonitor, FusionSeen};
 use crate::link::{Link, LinkUrl};
 use crate::output::odometry::{
     FramePreset, OutputMode, estimator_type, odometry, vision_position, vision_speed,
 };
 use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
+use crate::status_line::StatusLine;
 use crate::timesync::{BootClock, answer};
 
-/// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, STATUSTEXT.
-const LIVE_MSG_IDS: [u32; 6] = [0, 26, 77, 105, 111, 253];
+/// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, ESTIMATOR_STATUS,
+/// STATUSTEXT, ODOMETRY (the autopilot's: PX4's loopback echo of ours).
+const LIVE_MSG_IDS: [u32; 8] = [0, 26, 77, 105, 111, 230, 253, 331];
 
 /// Latency histogram, 0.1 ms bins up to 1 s (fixed size: no allocation per sample).
 #[derive(Clone)]
@@ -86,7 +91,12 @@ pub struct LiveReport {
     pub acks_rejected: u64,
     pub reboots: u64,
     pub resets: u64,
-    pub fusion_seen: bool,
+    /// Whether the autopilot fuses our estimate, and on what evidence (`crate::fusion`).
+    pub fusion: FusionSeen,
+    /// ArduPilot EKF_STATUS_REPORTs received.
+    pub ekf_status_reports: u64,
+    /// PX4 ODOMETRY loopback echoes of ours (MAV_ODOM_LP = 1).
+    pub odometry_echoes: u64,
     pub autopilot: Option<FramePreset>,
     pub latency: Latency,
     pub mode: Option<NavMode>,
@@ -102,6 +112,30 @@ pub struct LiveReport {
     pub gps_resets: u64,
     /// Modes the estimator went through (waiting, aligning, navigating, dead_reckoning).
     pub modes_seen: [bool; 4],
+    /// The filter's standard deviations of every estimate sent, when
+    /// [`RunLimits::record_sent`] (tests compare them with what arrived).
+    pub sent_log: Vec<SentRecord>,
+}
+
+/// What one sent estimate claimed about itself (the filter's `P`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SentRecord {
+    /// `time_usec` of the message.
+    pub time_us: u64,
+    pub pos_std_ned_m: [f64; 3],
+    pub vel_std_ned_mps: [f64; 3],
+    pub att_std_rpy_rad: [f64; 3],
+}
+
+impl SentRecord {
+    fn of(e: &Estimate) -> SentRecord {
+        SentRecord {
+            time_us: e.time_us,
+            pos_std_ned_m: e.pos_std_ned_m.into(),
+            vel_std_ned_mps: e.vel_std_ned_mps.into(),
+            att_std_rpy_rad: e.att_std_rpy_rad.into(),
+        }
+    }
 }
 
 impl LiveReport {
@@ -140,18 +174,19 @@ impl LiveReport {
                 .unwrap_or_else(|| "-".into())
         };
         format!(
-            "{:<14} imu {:>7} ({:.0} Hz) gps {:>5} | sent {:>6} | latency p50 {} ms p99 {} ms | acks {}/{} | resets {} | fusion {}",
+            // Most important first: a narrow terminal cuts the end.
+            "{:<14} | fusion seen: {:<7} | sent {:>6} | latency p50 {} ms p99 {} ms | imu {:>7} ({:.0} Hz) gps {:>5} | acks {}/{} | resets {}",
             self.mode.map(|m| m.name()).unwrap_or("no data"),
-            self.samples[0],
-            self.rate_hz(0).unwrap_or(0.0),
-            self.samples[3],
+            self.fusion.fusion.name(),
             self.sent,
             p(0.5),
             p(0.99),
+            self.samples[0],
+            self.rate_hz(0).unwrap_or(0.0),
+            self.samples[3],
             self.acks_accepted,
             self.stream_requests,
-            self.resets,
-            if self.fusion_seen { "seen" } else { "not seen" }
+            self.resets
         )
     }
 }
@@ -161,12 +196,15 @@ impl LiveReport {
 pub struct RunLimits {
     /// Stop after this long (wall clock).
     pub duration: Option<Duration>,
-    /// Print the status line to stderr once per second.
+    /// The status line on stderr once per second (redrawn in place on a
+    /// terminal, a line per second otherwise: `crate::status_line`).
     pub status_to_stderr: bool,
     /// Stop when this becomes `true` (the demo stops with the mock autopilot).
     pub stop: Option<tokio::sync::watch::Receiver<bool>>,
     /// Publish the report here once per second (for a combined status line).
     pub status: Option<tokio::sync::watch::Sender<LiveReport>>,
+    /// Keep a [`SentRecord`] of every estimate sent in `LiveReport::sent_log` (tests).
+    pub record_sent: bool,
 }
 
 struct Sender {
@@ -191,6 +229,12 @@ fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f64)> {
     v.push((29, o.baro_rate_hz)); // SCALED_PRESSURE
     v.push((24, o.gps_rate_hz)); // GPS_RAW_INT
     v.push((2, 1.0)); // SYSTEM_TIME
+    // What tells whether our estimate is fused (`crate::fusion`); ArduPilot
+    // streams EKF_STATUS_REPORT in SRn_EXTRA3, off by default on many ports.
+    v.push(match preset {
+        FramePreset::Px4 => (230, 1.0),       // ESTIMATOR_STATUS
+        FramePreset::ArduPilot => (193, 1.0), // EKF_STATUS_REPORT
+    });
     if o.timesync_rate_hz > 0.0 {
         v.push((111, o.timesync_rate_hz)); // TIMESYNC (faster convergence where supported)
     }
@@ -276,7 +320,10 @@ pub async fn run_live(
     let mut last_statustext: Option<Instant> = None;
     let deadline = limits.duration.map(|d| start + d);
     let mut out: Vec<MavMessage> = Vec::with_capacity(8);
+    let mut out_records: Vec<SentRecord> = Vec::with_capacity(8);
     let mut stop = limits.stop.clone();
+    let mut fusion = FusionMonitor::default();
+    let mut status_line = limits.status_to_stderr.then(StatusLine::stderr);
 
     loop {
         let sleep_until = deadline.unwrap_or(start + Duration::from_secs(u32::MAX as u64));
@@ -291,11 +338,26 @@ pub async fn run_live(
                 if link.send(&heartbeat()).is_ok() {
                     report.heartbeats_sent += 1;
                 }
-                if limits.status_to_stderr {
-                    eprintln!("{}", report.status_line());
+                if let (n, Some(seen)) = link.ekf_status_report()
+                    && n > report.ekf_status_reports
+                    && Some(seen.sysid) == autopilot_sysid
+                {
+                    report.ekf_status_reports = n;
+                    fusion.on_ekf_status_report(seen.report);
+                }
+                let now_seen = fusion.seen(sender.preset);
+                if now_seen.fusion != report.fusion.fusion {
+                    info!(fusion = now_seen.fusion.name(), why = %now_seen.why, "fusion by the autopilot");
+                }
+                report.fusion = now_seen;
+                if let Some(sl) = status_line.as_mut() {
+                    sl.show(&report.status_line());
                 }
                 if let Some(tx) = &limits.status {
+                    // The log stays out of the once-a-second copy.
+                    let log = std::mem::take(&mut report.sent_log);
                     let _ = tx.send(report.clone());
+                    report.sent_log = log;
                 }
             }
             r = link.recv() => {
@@ -308,6 +370,8 @@ pub async fn run_live(
                 // Only the few messages this loop handles are parsed here (the
                 // pipeline decodes the sensor ones itself): HEARTBEAT, IMU stamps,
                 // TIMESYNC, COMMAND_ACK, STATUSTEXT.
+                // Not ours echoed by a router: the autopilot's own component.
+                let from_autopilot = Some(frame.sysid) == autopilot_sysid && frame.compid != o.compid;
                 if LIVE_MSG_IDS.contains(&frame.msgid)
                     && let Ok(msg) = frame.parse()
                 {
@@ -352,12 +416,11 @@ pub async fn run_live(
                                 warn!(result = ?a.result, "the autopilot refused a stream request");
                             }
                         }
-                        MavMessage::STATUSTEXT(s) => {
-                            let text = s.text.to_str().unwrap_or_default().to_ascii_lowercase();
-                            if text.contains("external nav") || text.contains("vision") || text.contains("ext nav") {
-                                report.fusion_seen = true;
-                            }
+                        MavMessage::STATUSTEXT(s) if from_autopilot => {
+                            fusion.on_statustext(s.text.to_str().unwrap_or_default());
                         }
+                        MavMessage::ESTIMATOR_STATUS(s) if from_autopilot => fusion.on_estimator_status(s),
+                        MavMessage::ODOMETRY(od) if from_autopilot => fusion.on_autopilot_odometry(od),
                         _ => {}
                     }
                 }
@@ -373,6 +436,7 @@ pub async fn run_live(
                     requested = true;
                 }
                 out.clear();
+                out_records.clear();
                 let mut reboot = false;
                 pipe.push_frame(Some(r.arrival_unix_us), &frame, &mut |ev: &Event| match ev {
                     Event::Sample(s) => {
@@ -395,7 +459,12 @@ pub async fn run_live(
                                     out.push(MavMessage::VISION_POSITION_ESTIMATE(vision_position(&e)));
                                     out.push(MavMessage::VISION_SPEED_ESTIMATE(vision_speed(&e)));
                                 } else {
-                                    out.push(MavMessage::ODOMETRY(odometry(&e, preset, sender.mode, sender.est_type)));
+                                    let od = odometry(&e, preset, sender.mode, sender.est_type);
+                                    fusion.on_sent(&od, od.quality >= 0);
+                                    out.push(MavMessage::ODOMETRY(od));
+                                }
+                                if limits.record_sent {
+                                    out_records.push(SentRecord::of(&e));
                                 }
                                 sender.last_sent_us = Some(e.time_us);
                             }
@@ -407,6 +476,7 @@ pub async fn run_live(
                         // reboot carry the old boot clock: sending one would make
                         // the rebooted autopilot reject every newer-but-smaller stamp.
                         out.clear();
+                        out_records.clear();
                         reboot = true;
                         report.span_us = [None; 4];
                         report.span_count = [0; 4];
@@ -420,6 +490,7 @@ pub async fn run_live(
                         report.sent += 1;
                     }
                 }
+                report.sent_log.extend_from_slice(&out_records);
                 // Latency from the IMU sample to the estimate leaving: the
                 // boot clock now (least-delay mapping) minus the sample's time,
                 // so the reorder wait and the transport are included.
@@ -429,6 +500,7 @@ pub async fn run_live(
                     report.latency.add(Duration::from_micros(now.saturating_sub(e.time_us)));
                 }
                 if reboot {
+                    fusion.reboot();
                     report.reboots += 1;
                     clock.reset();
                     sender.last_sent_us = None;
@@ -450,7 +522,20 @@ pub async fn run_live(
             }
         }
     }
+    if let Some(sl) = status_line.as_mut() {
+        sl.show(&report.status_line());
+        sl.finish();
+    }
     report.autopilot = sender.preset;
+    if let (n, Some(seen)) = link.ekf_status_report()
+        && n > report.ekf_status_reports
+        && Some(seen.sysid) == autopilot_sysid
+    {
+        report.ekf_status_reports = n;
+        fusion.on_ekf_status_report(seen.report);
+    }
+    report.fusion = fusion.seen(sender.preset);
+    report.odometry_echoes = fusion.echoes();
     report.aid = est.aid_status();
     report.gps_resets = est.gps_resets();
     Ok(report)
@@ -502,14 +587,9 @@ impl std::fmt::Display for LiveReport {
         )?;
         writeln!(
             f,
-            "  autopilot reboots {}; estimator resets {}; fusion by the autopilot {}",
-            self.reboots,
-            self.resets,
-            if self.fusion_seen {
-                "reported"
-            } else {
-                "not reported"
-            }
-        )
+            "  autopilot reboots {}; estimator resets {}",
+            self.reboots, self.resets
+        )?;
+        writeln!(f, "  fusion seen: {}", self.fusion)
     }
 }

@@ -79,6 +79,39 @@ pub struct AutopilotStats {
     pub px4_stamp_error_ms: Rms,
 }
 
+/// Has the autopilot's EKF taken up the companion's estimate? Accepted
+/// estimates with no gap beyond the rules' timeout, for long enough.
+#[derive(Debug, Clone, Copy, Default)]
+struct ExtNav {
+    /// Boot time of the first accepted estimate of the current run, µs.
+    since_us: Option<u64>,
+    /// Boot time of the last accepted one, µs.
+    last_us: u64,
+    /// ArduPilot: "EKF3 IMUn is using external nav data" sent for this run.
+    announced: bool,
+}
+
+impl ExtNav {
+    /// Accepted estimates this long without a gap start fusion, µs.
+    const START_US: u64 = 1_000_000;
+
+    fn accepted(&mut self, now_us: u64, timeout_us: u64) {
+        if self.since_us.is_none() || now_us.saturating_sub(self.last_us) > timeout_us {
+            self.since_us = Some(now_us);
+            self.announced = false;
+        }
+        self.last_us = now_us;
+    }
+
+    /// Fused at `now_us` (data fresh and flowing for `START_US`).
+    fn fused(&self, now_us: u64, timeout_us: u64) -> bool {
+        self.since_us.is_some_and(|s| {
+            now_us.saturating_sub(self.last_us) <= timeout_us
+                && self.last_us.saturating_sub(s) >= Self::START_US
+        })
+    }
+}
+
 /// The simulated vehicle and its autopilot.
 pub struct Autopilot {
     flavour: Flavour,
@@ -115,6 +148,9 @@ pub struct Autopilot {
     buf: Vec<u8>,
     rx_buf: Vec<Received>,
     armed_from_t: f64,
+    ext_nav: ExtNav,
+    /// PX4 MAV_ODOM_LP: the last accepted ODOMETRY, stamped as PX4 would, not yet echoed.
+    echo: Option<mavlink::dialects::common::ODOMETRY_DATA>,
 }
 
 const EPS: f64 = 1e-9;
@@ -173,6 +209,8 @@ impl Autopilot {
             buf: Vec::with_capacity(300),
             rx_buf: Vec::new(),
             armed_from_t,
+            ext_nav: ExtNav::default(),
+            echo: None,
             sc: sc.clone(),
         })
     }
@@ -227,6 +265,11 @@ impl Autopilot {
         &self.scorer
     }
 
+    /// Keep the covariance diagonal of every ODOMETRY received (tests).
+    pub fn record_covariance(&mut self, on: bool) {
+        self.scorer.record_covariance(on);
+    }
+
     fn send(&mut self, msg: &MavMessage, t_s: f64, out: &mut impl FnMut(f64, &[u8])) {
         self.buf.clear();
         self.writer.encode_into(msg, &mut self.buf);
@@ -259,6 +302,8 @@ impl Autopilot {
             self.writer.reset();
             self.timesync.reset();
             self.scorer.reboot();
+            self.ext_nav = ExtNav::default();
+            self.echo = None;
             self.mag_new = false;
             self.baro_new = false;
             self.stats.reboots += 1;
@@ -357,6 +402,7 @@ impl Autopilot {
                 self.send(&m, t, out);
             }
             self.send_periodic(t, boot_us, imu_tol, &onboard, out);
+            self.send_ekf_status(t, boot_us, imu_tol, faults.gps_outage, &onboard, out);
         }
         Some(TickInfo {
             t_s: t,
@@ -446,6 +492,129 @@ impl Autopilot {
             // PX4 stamps requests with its boot clock in ns.
             let m = common::timesync(0, boot_us as i64 * 1000, 0, 0);
             self.send(&m, t, out);
+        }
+    }
+
+    /// What the autopilot tells about its EKF: ArduPilot EKF_STATUS_REPORT and
+    /// the "EKF3 IMUn is using external nav data" STATUSTEXT once it takes
+    /// the companion's estimate up; PX4 ESTIMATOR_STATUS (no per-source
+    /// bits: PX4 does not say over MAVLink which sources it fuses) and, with
+    /// MAV_ODOM_LP, the echo of the ODOMETRY received.
+    fn send_ekf_status(
+        &mut self,
+        t: f64,
+        boot_us: u64,
+        tol: u64,
+        gps_outage: bool,
+        onboard: &crate::sensors::onboard::OnboardEstimate,
+        out: &mut impl FnMut(f64, &[u8]),
+    ) {
+        use mavlink::dialects::common::{EstimatorStatusFlags as F, MavSeverity};
+        let timeout = match self.flavour {
+            Flavour::Px4 => crate::acceptance::Rules::Px4.max_gap_us(),
+            Flavour::ArduPilot => crate::acceptance::Rules::ArduPilot.max_gap_us(),
+        };
+        let fused = self.ext_nav.fused(boot_us, timeout);
+        // Horizontal aiding: GPS, or the companion's estimate once fused.
+        let aided = fused || !gps_outage;
+        let o = &self.sc.onboard;
+        match self.flavour {
+            Flavour::ArduPilot => {
+                if self.ext_nav.announced && !fused {
+                    // The source timed out: with GPS gone too, EKF3 says so.
+                    self.ext_nav.announced = false;
+                    if !aided {
+                        for imu in 0..2 {
+                            let m = common::statustext(
+                                MavSeverity::MAV_SEVERITY_INFO,
+                                &format!("EKF3 IMU{imu} stopped aiding"),
+                            );
+                            self.send(&m, t, out);
+                        }
+                    }
+                }
+                if fused && !self.ext_nav.announced {
+                    self.ext_nav.announced = true;
+                    // One message per EKF3 core (one per IMU: the mock has two).
+                    for imu in 0..2 {
+                        let m = common::statustext(
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            &format!("EKF3 IMU{imu} is using external nav data"),
+                        );
+                        self.send(&m, t, out);
+                    }
+                }
+                if self.streams.due(id::EKF_STATUS_REPORT, boot_us, tol) {
+                    use ardupilot::ekf_flags::*;
+                    let flags = ATTITUDE
+                        | VELOCITY_VERT
+                        | POS_VERT_ABS
+                        | if aided {
+                            VELOCITY_HORIZ
+                                | POS_HORIZ_REL
+                                | POS_HORIZ_ABS
+                                | PRED_POS_HORIZ_REL
+                                | PRED_POS_HORIZ_ABS
+                        } else {
+                            CONST_POS_MODE
+                        };
+                    // Test ratios of a healthy EKF (innovation / gate).
+                    let ratios = [0.1, 0.15, 0.1, 0.05, 0.0];
+                    let p = ardupilot::ekf_status_report_payload(flags, ratios);
+                    self.buf.clear();
+                    self.writer.encode_raw_into(
+                        ardupilot::EKF_STATUS_REPORT_ID,
+                        ardupilot::EKF_STATUS_REPORT_CRC_EXTRA,
+                        &p,
+                        &mut self.buf,
+                    );
+                    *self
+                        .stats
+                        .sent_by_name
+                        .entry("EKF_STATUS_REPORT")
+                        .or_default() += 1;
+                    self.stats.frames_sent += 1;
+                    self.stats.bytes_sent += self.buf.len() as u64;
+                    out(t, &self.buf);
+                }
+            }
+            Flavour::Px4 => {
+                if self.streams.due(id::ESTIMATOR_STATUS, boot_us, tol) {
+                    let flags = F::ESTIMATOR_ATTITUDE
+                        | F::ESTIMATOR_VELOCITY_VERT
+                        | F::ESTIMATOR_POS_VERT_ABS
+                        | if aided {
+                            F::ESTIMATOR_VELOCITY_HORIZ
+                                | F::ESTIMATOR_POS_HORIZ_REL
+                                | F::ESTIMATOR_POS_HORIZ_ABS
+                                | F::ESTIMATOR_PRED_POS_HORIZ_REL
+                                | F::ESTIMATOR_PRED_POS_HORIZ_ABS
+                        } else {
+                            F::ESTIMATOR_CONST_POS_MODE
+                        };
+                    let m = common::estimator_status(
+                        boot_us,
+                        flags,
+                        [0.1, 0.15],
+                        o.pos_sigma_m as f32,
+                        o.pos_sigma_m as f32,
+                    );
+                    self.send(&m, t, out);
+                }
+                // ODOMETRY (30 Hz in PX4's onboard mode): its own estimate, or
+                // with MAV_ODOM_LP the echo of the last one received.
+                if self.sc.px4_odom_loopback {
+                    if self.echo.is_some()
+                        && self.streams.due(id::ODOMETRY, boot_us, tol)
+                        && let Some(e) = self.echo.take()
+                    {
+                        self.send(&MavMessage::ODOMETRY(e), t, out);
+                    }
+                } else if self.streams.due(id::ODOMETRY, boot_us, tol) {
+                    let m = common::odometry(boot_us, onboard);
+                    self.send(&m, t, out);
+                }
+            }
         }
     }
 
@@ -539,13 +708,36 @@ impl Autopilot {
                     MavMessage::VISION_POSITION_ESTIMATE(v) => Some(v.usec),
                     _ => None,
                 };
+                let mut px4_stamp = None;
                 if let Some(s) = stamp {
                     let px4 = self.timesync.sync_stamp(s, boot_us);
+                    px4_stamp = Some(px4);
                     self.stats
                         .px4_stamp_error_ms
                         .add((px4 as f64 - s as f64) / 1000.0);
                 }
-                self.scorer.on_message(&r.msg, boot_us);
+                let verdict = self.scorer.on_message(&r.msg, boot_us);
+                let rules = match self.flavour {
+                    Flavour::Px4 => crate::acceptance::Rules::Px4,
+                    Flavour::ArduPilot => crate::acceptance::Rules::ArduPilot,
+                };
+                let accepted = verdict.is_some_and(|(px4, ap)| match self.flavour {
+                    Flavour::Px4 => px4,
+                    Flavour::ArduPilot => ap,
+                });
+                if accepted {
+                    self.ext_nav.accepted(boot_us, rules.max_gap_us());
+                    // PX4 MAV_ODOM_LP streams back vehicle_visual_odometry:
+                    // the pose it received, stamped on its own clock.
+                    if let (MavMessage::ODOMETRY(o), Some(ts)) = (&r.msg, px4_stamp)
+                        && self.flavour == Flavour::Px4
+                    {
+                        self.echo = Some(mavlink::dialects::common::ODOMETRY_DATA {
+                            time_usec: ts,
+                            ..o.clone()
+                        });
+                    }
+                }
             }
             _ => {}
         }
@@ -592,6 +784,9 @@ mod tests {
         assert_eq!(count(&msgs, "SCALED_IMU"), 0);
         assert!((9..=11).contains(&count(&msgs, "GPS_RAW_INT")));
         assert!(count(&msgs, "TIMESYNC") >= 19);
+        // Its own estimate as ODOMETRY (MAV_ODOM_LP off) and ESTIMATOR_STATUS.
+        assert_eq!(count(&msgs, "ODOMETRY"), 60);
+        assert_eq!(count(&msgs, "ESTIMATOR_STATUS"), 2);
         let (mut mag, mut baro) = (0, 0);
         for m in &msgs {
             if let MavMessage::HIGHRES_IMU(h) = &m.msg {
@@ -623,6 +818,8 @@ mod tests {
         assert_eq!(count(&msgs, "SCALED_IMU2"), 100);
         assert_eq!(count(&msgs, "RAW_IMU"), 100);
         assert_eq!(count(&msgs, "TIMESYNC"), 0);
+        // EKF_STATUS_REPORT (ardupilotmega) at 1 Hz, outside the common dialect.
+        assert_eq!(ap.stats().sent_by_name.get("EKF_STATUS_REPORT"), Some(&2));
         for m in &msgs {
             if let MavMessage::SCALED_IMU(s) = &m.msg {
                 // mG: about −1000 on z at rest.
@@ -744,6 +941,78 @@ mod tests {
             }
         }
         assert!(checked >= 10);
+    }
+
+    /// ArduPilot: accepted estimates for 1 s → "is using external nav data"
+    /// (once per EKF core); they stop while GPS is out → "stopped aiding";
+    /// EKF_STATUS_REPORT shows the horizontal solution come and go.
+    #[test]
+    fn ardupilot_announces_external_nav_and_its_loss() {
+        use mavlink::dialects::common::{MavEstimatorType, MavFrame, ODOMETRY_DATA};
+        let mut sc = Scenario::load("survey").unwrap();
+        sc.faults = vec![Fault::GpsOutage {
+            start_s: 0.0,
+            end_s: 100.0,
+        }];
+        let mut ap = Autopilot::new(&sc, Flavour::ArduPilot).unwrap();
+        let mut w = FrameWriter::default();
+        let mut texts = vec![];
+        let mut ekf_flags = vec![];
+        let sink = |bytes: &[u8], texts: &mut Vec<String>, flags: &mut Vec<u16>| {
+            let mut out = vec![];
+            parse_datagram(bytes, &mut RxStats::default(), &mut out);
+            for m in out {
+                if let MavMessage::STATUSTEXT(s) = m.msg {
+                    texts.push(s.text.to_str().unwrap().to_string());
+                }
+            }
+            // EKF_STATUS_REPORT: flags at payload offset 20.
+            if bytes.len() >= 10 && bytes[0] == 0xFD && bytes[7] == 193 {
+                let p = &bytes[10..10 + bytes[1] as usize];
+                let mut b = [0u8; 26];
+                b[..p.len()].copy_from_slice(p);
+                flags.push(u16::from_le_bytes([b[20], b[21]]));
+            }
+        };
+        for k in 0..(4.0 * ap.rate_hz()) as u64 {
+            let t = k as f64 / ap.rate_hz();
+            let mut frames: Vec<Vec<u8>> = vec![];
+            ap.step(&mut |_, b: &[u8]| frames.push(b.to_vec()));
+            // Estimates at 25 Hz for the first 2.5 s, then nothing.
+            if k % 2 == 0 && t < 2.5 {
+                let o = MavMessage::ODOMETRY(ODOMETRY_DATA {
+                    time_usec: ap.boot_us_at(t),
+                    q: [1.0, 0.0, 0.0, 0.0],
+                    frame_id: MavFrame::MAV_FRAME_LOCAL_FRD,
+                    child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+                    estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO,
+                    quality: 80,
+                    ..ODOMETRY_DATA::default()
+                });
+                ap.handle(&w.encode(&o), t, &mut |_, b: &[u8]| frames.push(b.to_vec()));
+            }
+            for f in frames {
+                sink(&f, &mut texts, &mut ekf_flags);
+            }
+        }
+        assert_eq!(
+            texts,
+            vec![
+                "EKF3 IMU0 is using external nav data",
+                "EKF3 IMU1 is using external nav data",
+                "EKF3 IMU0 stopped aiding",
+                "EKF3 IMU1 stopped aiding"
+            ]
+        );
+        use crate::wire::ardupilot::ekf_flags::*;
+        assert_eq!(ekf_flags.len(), 4, "1 Hz");
+        assert_ne!(
+            ekf_flags[0] & CONST_POS_MODE,
+            0,
+            "GPS out, nothing fused yet"
+        );
+        assert_ne!(ekf_flags[2] & POS_HORIZ_ABS, 0, "external nav fused");
+        assert_ne!(ekf_flags[3] & CONST_POS_MODE, 0, "lost again");
     }
 
     #[test]

@@ -158,6 +158,39 @@ pub fn local_position_ned(boot_us: u64, e: &OnboardEstimate) -> MavMessage {
     })
 }
 
+/// ODOMETRY of the autopilot's own estimate (PX4 streams it in onboard
+/// mode): LOCAL_NED pose, BODY_FRD velocity, no covariance (NaN).
+pub fn odometry(boot_us: u64, e: &OnboardEstimate) -> MavMessage {
+    let q = e.q_nb.into_inner();
+    let p = e.pos_ned_m;
+    let v_b = e.q_nb.inverse() * e.vel_ned_mps;
+    let w = e.rates_b_radps;
+    let mut pose_covariance = [0f32; 21];
+    pose_covariance[0] = f32::NAN;
+    let mut velocity_covariance = [0f32; 21];
+    velocity_covariance[0] = f32::NAN;
+    MavMessage::ODOMETRY(ODOMETRY_DATA {
+        time_usec: boot_us,
+        frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+        child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        q: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+        vx: v_b.x as f32,
+        vy: v_b.y as f32,
+        vz: v_b.z as f32,
+        rollspeed: w.x as f32,
+        pitchspeed: w.y as f32,
+        yawspeed: w.z as f32,
+        pose_covariance,
+        velocity_covariance,
+        reset_counter: 0,
+        estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_AUTOPILOT,
+        quality: 100,
+    })
+}
+
 /// TIMESYNC (request: tc1 = 0; response: tc1 = our clock).
 pub fn timesync(tc1: i64, ts1: i64, target_system: u8, target_component: u8) -> MavMessage {
     MavMessage::TIMESYNC(TIMESYNC_DATA {
@@ -182,6 +215,39 @@ pub fn command_ack(
         result_param2: 0,
         target_system,
         target_component,
+    })
+}
+
+/// STATUSTEXT (one chunk: the text fits in 50 characters).
+pub fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: text.into(),
+        id: 0,
+        chunk_seq: 0,
+    })
+}
+
+/// PX4 ESTIMATOR_STATUS: which outputs are valid (no per-source bits), test
+/// ratios and 1σ position accuracies.
+pub fn estimator_status(
+    boot_us: u64,
+    flags: EstimatorStatusFlags,
+    ratios: [f32; 2],
+    pos_horiz_accuracy_m: f32,
+    pos_vert_accuracy_m: f32,
+) -> MavMessage {
+    MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
+        time_usec: boot_us,
+        vel_ratio: ratios[0],
+        pos_horiz_ratio: ratios[1],
+        pos_vert_ratio: ratios[1],
+        mag_ratio: 0.1,
+        hagl_ratio: 0.0,
+        tas_ratio: 0.0,
+        pos_horiz_accuracy: pos_horiz_accuracy_m,
+        pos_vert_accuracy: pos_vert_accuracy_m,
+        flags,
     })
 }
 
