@@ -421,7 +421,7 @@ impl Estimator {
             NavMode::Aligning => {
                 let started = self.align_started_us.unwrap_or(time_us);
                 let elapsed = time_us.saturating_sub(started) as f64 * 1e-6;
-                let std = self.att_std_rpy();
+                let std = self.att_std_rpy(&self.core.x.q_nb);
                 let tilt_ok = std.x.max(std.y) <= self.opts.align.tilt_std_deg.to_radians();
                 // At rest the heading comes from the magnetometer at once, as
                 // good as the hard-iron bias allows; waiting cannot improve it.
@@ -865,9 +865,11 @@ impl Estimator {
         );
     }
 
-    fn att_std_rpy(&self) -> Vector3<f64> {
+    /// Roll, pitch, yaw σ: the NED attitude covariance rotated into the
+    /// heading frame of `q_nb` (the attitude being reported).
+    fn att_std_rpy(&self, q_nb: &UnitQuaternion<f64>) -> Vector3<f64> {
         let p_att = self.core.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
-        let (_, _, yaw) = self.core.x.q_nb.euler_angles();
+        let (_, _, yaw) = q_nb.euler_angles();
         let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner();
         let p_h = rz.transpose() * p_att * rz;
         Vector3::new(
@@ -885,10 +887,11 @@ impl Estimator {
         // specific force, q ⊗ Exp(ω τ), v + (R f + g) τ, p + v τ + ½ a τ².
         // Integrating each sample over the interval before it already leads
         // by half an interval, so τ = lag − Δt/2 (11 ms of filter delay is
-        // 8.5 ms at 200 Hz, 1 ms at 50 Hz).
+        // 8.5 ms at 200 Hz, 1 ms at 50 Hz); with instantaneous, unfiltered
+        // samples (lag 0) τ < 0 takes the lead back out.
         let rate_b = s.gyro_radps - x.gyro_bias_radps;
-        let tau = (self.opts.imu.lag_ms * 1e-3 - 0.5 * self.last_imu_dt_s).max(0.0);
-        let (q_nb, vel, dpos) = if tau > 0.0 {
+        let tau = self.opts.imu.lag_ms * 1e-3 - 0.5 * self.last_imu_dt_s;
+        let (q_nb, vel, dpos) = if tau != 0.0 {
             let a_n = x.q_nb * (s.accel_mps2 - x.accel_bias_mps2) + self.core.gravity_n;
             (
                 x.q_nb * UnitQuaternion::from_scaled_axis(rate_b * tau),
@@ -919,7 +922,7 @@ impl Estimator {
             gyro_bias_std_radps: diag_sqrt(BG),
             pos_std_ned_m: diag_sqrt(POS),
             vel_std_ned_mps: diag_sqrt(VEL),
-            att_std_rpy_rad: self.att_std_rpy(),
+            att_std_rpy_rad: self.att_std_rpy(&q_nb),
             cov_att_vel_pos: p.fixed_view::<9, 9>(0, 0).into_owned(),
             reset_counter: self.reset_counter,
         }
