@@ -592,9 +592,12 @@ mod tests {
         let addr = comp.local_addr().unwrap();
         let sc = Scenario::load("survey").unwrap();
         let ep = LinkEndpoint::open(&format!("udpout:{addr}")).await.unwrap();
+        // PX4 needs 500 exchanges with a round trip under 10 ms: at 200 Hz
+        // that is 2.5 s; 6 s at real time leaves room for a loaded machine
+        // (a round trip measured in mock time grows with the speed-up).
         let opts = RunOptions {
-            speed: 1.5,
-            duration_s: Some(3.5),
+            speed: 1.0,
+            duration_s: Some(6.0),
             ..RunOptions::default()
         };
         let companion = async {
