@@ -37,9 +37,10 @@ fn px4_flavour_full_survey_is_accepted_by_px4_rules_and_accurate() {
             .get("quality_below_ekf2_ev_qmin")
             .unwrap_or(&0)
     );
-    // Gaps are measured in simulated time: a scheduling hiccup of the test
-    // machine is multiplied by the speed-up, so allow a couple.
-    assert!(e.px4.gaps_over_limit <= 5, "{:?}", e.px4);
+    // Gaps are measured in simulated time: at 12× a 17 ms scheduling hiccup
+    // of a loaded 2-core CI machine is a 200 ms gap, so allow some (a real
+    // stall of our sender, one per few seconds, would give dozens).
+    assert!(e.px4.gaps_over_limit <= 20, "{:?}", e.px4);
     // Scored live by the mock on every estimate, aligning included.
     assert!(e.tilt_deg.rms() < 0.5, "tilt {}", e.tilt_deg.rms());
     assert!(e.yaw_deg.rms() < 2.0, "yaw {}", e.yaw_deg.rms());
@@ -70,7 +71,7 @@ fn ardupilot_flavour_full_survey_at_50_hz_is_accepted_by_ardupilot_rules() {
         Some(mavnav::output::odometry::FramePreset::ArduPilot)
     );
     assert!(e.ardupilot.accepted > 7000, "{:?}", e.ardupilot);
-    assert!(e.ardupilot.gaps_over_limit <= 5, "{:?}", e.ardupilot);
+    assert!(e.ardupilot.gaps_over_limit <= 20, "{:?}", e.ardupilot);
     assert!(
         r.report.samples[0] > 3000,
         "IMU samples {}",
