@@ -108,6 +108,20 @@ impl Gate {
 
 /// Fuse one measurement into `(P, dx)`: on success `P` is updated and the
 /// returned correction must be injected into the nominal state.
+///
+/// Cost O(N²M) with small constants, exploiting the sparsity of `H` (aiding
+/// Jacobians touch 1–9 of the 25 states). With `s = P Hᵀ` (N×M),
+/// `S = H s + R`, `K = s S⁻¹` with the rows of frozen states zeroed, the
+/// Joseph form expands exactly (for *any* `K`) to
+///
+/// ```text
+/// (I−KH) P (I−KH)ᵀ + K R Kᵀ = P − K sᵀ − s Kᵀ + K S Kᵀ = P + W Kᵀ − K sᵀ,
+/// W = K S − s
+/// ```
+///
+/// (`W` is zero up to rounding on the estimated rows, `−s` on the frozen
+/// ones), which is what is computed here, on the upper triangle only and
+/// mirrored, so `P` stays exactly symmetric.
 pub fn fuse<const M: usize>(
     p: &mut Cov,
     meas: &Measurement<M>,
@@ -117,14 +131,45 @@ pub fn fuse<const M: usize>(
     status: &mut AidStatus,
     time_us: u64,
 ) -> (Outcome, ErrVec) {
-    let ph_t = *p * meas.h.transpose(); // N×M
-    let s = meas.h * ph_t + meas.r;
+    let zero = ErrVec::zeros();
+    // The columns of H that are not zero (NaN counts as non-zero, so it
+    // propagates into S and is caught below).
+    let mut cols = [0usize; N];
+    let mut nnz = 0;
+    for j in 0..N {
+        if (0..M).any(|m| meas.h[(m, j)] != 0.0) {
+            cols[nnz] = j;
+            nnz += 1;
+        }
+    }
+    let cols = &cols[..nnz];
+    // s = P Hᵀ, from the non-zero columns of H only.
+    let mut s = SMatrix::<f64, N, M>::zeros();
+    for &j in cols {
+        let pj = p.column(j);
+        for m in 0..M {
+            let h = meas.h[(m, j)];
+            if h != 0.0 {
+                s.column_mut(m).axpy(h, &pj, 1.0);
+            }
+        }
+    }
+    // S = H s + R.
+    let mut s_mat = meas.r;
+    for a in 0..M {
+        for b in 0..M {
+            let mut v = 0.0;
+            for &j in cols {
+                v += meas.h[(a, j)] * s[(j, b)];
+            }
+            s_mat[(a, b)] += v;
+        }
+    }
     for i in 0..M.min(3) {
         status.innovation[i] = meas.innovation[i];
-        status.innovation_var[i] = s[(i, i)];
+        status.innovation_var[i] = s_mat[(i, i)];
     }
-    let zero = ErrVec::zeros();
-    let Some(s_inv) = s.try_inverse() else {
+    let Some(s_inv) = s_mat.try_inverse() else {
         status.record(Outcome::Invalid, time_us);
         return (Outcome::Invalid, zero);
     };
@@ -138,20 +183,15 @@ pub fn fuse<const M: usize>(
         status.record(Outcome::Rejected, time_us);
         return (Outcome::Rejected, zero);
     }
-    let mut k = ph_t * s_inv; // N×M
+    let mut k = s * s_inv; // N×M
     for i in 0..N {
         if !mask.is_on(i) {
             k.row_mut(i).fill(0.0);
         }
     }
     let dx = k * meas.innovation;
-    // Joseph form, P⁺ = (I−KH) P (I−KH)ᵀ + K R Kᵀ, in O(N²M):
-    // A = P − K(HP); P⁺ = A − (A Hᵀ) Kᵀ + K R Kᵀ.
-    let hp = ph_t.transpose();
-    let a = *p - k * hp;
-    let a_ht = a * meas.h.transpose();
-    let mut new_p = a - a_ht * k.transpose() + k * meas.r * k.transpose();
-    symmetrize_and_floor(&mut new_p, floors);
+    let w = k * s_mat - s;
+    let new_p = joseph_upper_mirrored(p, &k, &s, &w, floors);
     if !new_p.iter().all(|v| v.is_finite()) || !dx.iter().all(|v| v.is_finite()) {
         status.record(Outcome::Invalid, time_us);
         return (Outcome::Invalid, zero);
@@ -159,6 +199,44 @@ pub fn fuse<const M: usize>(
     *p = new_p;
     status.record(Outcome::Fused, time_us);
     (Outcome::Fused, dx)
+}
+
+/// `P' = sym(P) + W Kᵀ − K sᵀ` on the upper triangle, mirrored, with the
+/// variance floors applied (see [`fuse`]). Column `j` of the upper triangle
+/// is `P[0..=j, j] + Σ_m (W[0..=j, m] K[j, m] − K[0..=j, m] s[j, m])`:
+/// contiguous AXPYs over the column-major storage.
+fn joseph_upper_mirrored<const M: usize>(
+    p: &Cov,
+    k: &SMatrix<f64, N, M>,
+    s: &SMatrix<f64, N, M>,
+    w: &SMatrix<f64, N, M>,
+    floors: &[f64; N],
+) -> Cov {
+    let mut out = Cov::zeros();
+    for j in 0..N {
+        let mut col = [0.0f64; N];
+        for (i, c) in col.iter_mut().enumerate().take(j + 1) {
+            // The symmetric part of the incoming P (it is symmetric up to
+            // the rounding of the covariance propagation).
+            *c = 0.5 * (p[(i, j)] + p[(j, i)]);
+        }
+        for m in 0..M {
+            let kj = k[(j, m)];
+            let sj = s[(j, m)];
+            let (wc, kc) = (w.column(m), k.column(m));
+            for i in 0..=j {
+                col[i] += wc[i] * kj - kc[i] * sj;
+            }
+        }
+        if col[j] < floors[j] {
+            col[j] = floors[j];
+        }
+        for i in 0..=j {
+            out[(i, j)] = col[i];
+            out[(j, i)] = col[i];
+        }
+    }
+    out
 }
 
 /// `P ← (P + Pᵀ)/2`, then raise any variance below its floor (and keep the
@@ -277,6 +355,148 @@ mod tests {
         assert_eq!(o, Outcome::Rejected);
         assert_eq!(st.rejected, 1);
         assert_eq!(st.rejecting_since_us, Some(2));
+    }
+
+    /// A deterministic xorshift in [−0.5, 0.5): no dependency, reproducible.
+    fn rng(seed: u64) -> impl FnMut() -> f64 {
+        let mut s = seed;
+        move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        }
+    }
+
+    fn random_spd(next: &mut impl FnMut() -> f64) -> Cov {
+        let a = Cov::from_fn(|_, _| next());
+        a * a.transpose() * 0.2 + Cov::identity() * 0.05
+    }
+
+    /// The textbook Joseph form with dense matrices, for reference.
+    fn dense_joseph<const M: usize>(p: &Cov, m: &Measurement<M>, mask: &StateMask) -> Cov {
+        let s = m.h * p * m.h.transpose() + m.r;
+        let mut k = p * m.h.transpose() * s.try_inverse().unwrap();
+        for i in 0..N {
+            if !mask.is_on(i) {
+                k.row_mut(i).fill(0.0);
+            }
+        }
+        let i_kh = Cov::identity() - k * m.h;
+        let out = i_kh * p * i_kh.transpose() + k * m.r * k.transpose();
+        0.5 * (out + out.transpose())
+    }
+
+    fn check_against_dense<const M: usize>(seed: u64, sparse_cols: Option<&[usize]>) {
+        let mut next = rng(seed);
+        let p0 = random_spd(&mut next);
+        let mut h = SMatrix::<f64, M, N>::from_fn(|_, _| next());
+        if let Some(cols) = sparse_cols {
+            for j in 0..N {
+                if !cols.contains(&j) {
+                    h.column_mut(j).fill(0.0);
+                }
+            }
+        }
+        let a = SMatrix::<f64, M, M>::from_fn(|_, _| next());
+        let r = a * a.transpose() + SMatrix::<f64, M, M>::identity() * 0.1;
+        // A tiny innovation: the gate must pass.
+        let m = Measurement {
+            innovation: SVector::<f64, M>::from_fn(|_, _| 1e-3 * next()),
+            h,
+            r,
+        };
+        let mut mask = StateMask::all();
+        for i in [2, 9, 15, 17, 24] {
+            mask.0[i] = false;
+        }
+        let mut p = p0;
+        let mut st = AidStatus::new("t");
+        let (o, dx) = fuse(
+            &mut p,
+            &m,
+            &Gate::from_sigma(5.0),
+            &mask,
+            &[0.0; N],
+            &mut st,
+            0,
+        );
+        assert_eq!(o, Outcome::Fused);
+        let want = dense_joseph(&p0, &m, &mask);
+        let err = (p - want).abs().max();
+        assert!(
+            err < 1e-12,
+            "M={M} seed {seed}: |P − dense Joseph| = {err:e}"
+        );
+        assert_eq!(p, p.transpose(), "exactly symmetric");
+        for i in [2, 9, 15, 17, 24] {
+            assert_eq!(dx[i], 0.0, "frozen state {i} corrected");
+        }
+    }
+
+    #[test]
+    fn structured_joseph_equals_dense_joseph_with_a_masked_gain() {
+        for seed in 1..20u64 {
+            check_against_dense::<1>(seed * 7919, None);
+            check_against_dense::<2>(seed * 104_729, None);
+            check_against_dense::<3>(seed * 1_299_709, None);
+            check_against_dense::<1>(seed * 31, Some(&[8, 15]));
+            check_against_dense::<3>(seed * 37, Some(&[0, 1, 2, 16, 17, 18, 19, 20, 21]));
+            check_against_dense::<3>(seed * 41, Some(&[6, 7, 8, 22, 23, 24]));
+        }
+    }
+
+    #[test]
+    fn floors_apply_and_non_finite_input_leaves_p_untouched() {
+        let mut next = rng(99);
+        let p0 = random_spd(&mut next);
+        let mut floors = [0.0; N];
+        floors[3] = 10.0;
+        let mut p = p0;
+        let mut st = AidStatus::new("t");
+        let (o, _) = fuse(
+            &mut p,
+            &scalar_meas(3, 0.01, 1.0),
+            &Gate::from_sigma(5.0),
+            &StateMask::all(),
+            &floors,
+            &mut st,
+            0,
+        );
+        assert_eq!(o, Outcome::Fused);
+        assert_eq!(p[(3, 3)], 10.0);
+        let mut p = p0;
+        p[(5, 20)] = f64::NAN;
+        let before = p;
+        let (o, _) = fuse(
+            &mut p,
+            &scalar_meas(3, 0.01, 1.0),
+            &Gate::from_sigma(5.0),
+            &StateMask::all(),
+            &[0.0; N],
+            &mut st,
+            1,
+        );
+        assert_eq!(o, Outcome::Invalid);
+        assert!(
+            p.iter()
+                .zip(before.iter())
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
+        let mut m = scalar_meas(3, 0.01, 1.0);
+        m.h[(0, 7)] = f64::NAN;
+        let mut p = p0;
+        let (o, _) = fuse(
+            &mut p,
+            &m,
+            &Gate::from_sigma(5.0),
+            &StateMask::all(),
+            &[0.0; N],
+            &mut st,
+            2,
+        );
+        assert_eq!(o, Outcome::Invalid);
+        assert_eq!(p, p0);
     }
 
     #[test]
