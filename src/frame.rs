@@ -19,6 +19,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 
+use crc::{CRC_16_MCRF4XX, Crc, Table};
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
 
@@ -123,6 +124,21 @@ pub fn message_name(msgid: u32) -> Option<&'static str> {
     MavMessage::default_message_from_id(msgid).map(|m| m.message_name())
 }
 
+/// The MAVLink checksum, CRC-16/MCRF4XX (X.25 polynomial, reflected, init
+/// 0xFFFF), computed slicing-by-16 (16 bytes a step from a 8 KiB table built
+/// at compile time): the same value as `mavlink::calculate_crc`, whose
+/// byte-at-a-time loop was the deframer's cost.
+static MAVLINK_CRC: Crc<u16, Table<16>> = Crc::<u16, Table<16>>::new(&CRC_16_MCRF4XX);
+
+/// CRC of a frame's bytes after the STX (header and payload), then its
+/// message's `crc_extra`, as the MAVLink spec defines it.
+pub fn frame_crc(header_and_payload: &[u8], crc_extra: u8) -> u16 {
+    let mut d = MAVLINK_CRC.digest();
+    d.update(header_and_payload);
+    d.update(&[crc_extra]);
+    d.finalize()
+}
+
 /// What the bytes at a frame start are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Check {
@@ -205,7 +221,7 @@ fn check_frame(b: &[u8]) -> Check {
     };
     let crc_end = header + payload_len;
     let crc = u16::from_le_bytes([b[crc_end], b[crc_end + 1]]);
-    if mavlink::calculate_crc(&b[1..crc_end], extra) == crc {
+    if frame_crc(&b[1..crc_end], extra) == crc {
         Check::Valid { len }
     } else {
         Check::Invalid(Reject::BadCrc { msgid })
@@ -601,6 +617,29 @@ mod tests {
         assert_eq!(got[0].seq, 9);
         assert_eq!(got[1..], frames[..]);
         assert_eq!(d.stats().garbage_bytes, 0);
+    }
+
+    #[test]
+    fn frame_crc_equals_mavlinks_own() {
+        // Every length up to a full frame, every crc_extra class.
+        let mut x: u32 = 777;
+        let bytes: Vec<u8> = (0..300)
+            .map(|_| {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                (x >> 16) as u8
+            })
+            .collect();
+        for len in 0..bytes.len() {
+            for extra in [0u8, 1, 50, 124, 255] {
+                assert_eq!(
+                    frame_crc(&bytes[..len], extra),
+                    mavlink::calculate_crc(&bytes[..len], extra),
+                    "len {len} extra {extra}"
+                );
+            }
+        }
+        // The catalogue check value of CRC-16/MCRF4XX on "123456789".
+        assert_eq!(MAVLINK_CRC.checksum(b"123456789"), 0x6F91);
     }
 
     #[test]
