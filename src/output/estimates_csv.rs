@@ -10,82 +10,131 @@ use crate::estimator::Estimate;
 
 pub const HEADER: &str = "time_usec,state,lat_deg,lon_deg,alt_m,x_m,y_m,z_m,vn,ve,vd,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,gyro_bias_x,gyro_bias_y,gyro_bias_z,accel_bias_x,accel_bias_y,accel_bias_z,pos_std_n,pos_std_e,pos_std_d,vel_std_n,vel_std_e,vel_std_d,roll_std_deg,pitch_std_deg,yaw_std_deg,reset_counter";
 
+/// Bytes collected before one write to the underlying writer (rows are
+/// formatted straight into this buffer: no per-cell or per-row calls).
+const OUT_CAPACITY: usize = 256 * 1024;
+/// Room kept for one row: 34 cells of at most 21 characters and a comma
+/// (sign, 19 digits, point), and the state name.
+const MAX_ROW: usize = 1024;
+/// `10^d` for the decimals used; exact in f64 (the same values `powi` gives).
+const POW10_F64: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
+/// "00", "01", … "99": two digits per division.
+const DIGIT_PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
+
 /// Writes estimates as CSV rows.
 pub struct EstimatesCsv<W: Write> {
-    out: W,
+    /// `None` only after [`EstimatesCsv::finish`] took it.
+    out: Option<W>,
     rows: u64,
-    line: Vec<u8>,
+    buf: Vec<u8>,
+    len: usize,
 }
 
-/// Append `v` with exactly `decimals` digits after the point (round half
-/// away from zero on the scaled value; no `-0`). Much faster than `{:.N}`,
-/// and just as deterministic. Non-finite values (never produced by the
-/// estimator) are written as `nan`.
+/// A cursor formatting cells into a byte slice with room for a whole row.
+struct Cells<'a> {
+    b: &'a mut [u8],
+    pos: usize,
+}
+
+impl Cells<'_> {
+    fn byte(&mut self, c: u8) {
+        self.b[self.pos] = c;
+        self.pos += 1;
+    }
+
+    fn bytes(&mut self, s: &[u8]) {
+        self.b[self.pos..self.pos + s.len()].copy_from_slice(s);
+        self.pos += s.len();
+    }
+
+    /// `n` in decimal with at least `point + 1` digits and a decimal point
+    /// before the last `point` of them (none when `point` is 0).
+    fn digits(&mut self, mut n: u64, point: usize) {
+        let nd = (n.checked_ilog10().unwrap_or(0) as usize + 1).max(point + 1);
+        let total = nd + usize::from(point > 0);
+        let out = &mut self.b[self.pos..self.pos + total];
+        let mut i = total;
+        let mut frac = point;
+        // Digits after the point, then the point.
+        while frac >= 2 {
+            let r = (n % 100) as usize * 2;
+            n /= 100;
+            out[i - 2..i].copy_from_slice(&DIGIT_PAIRS[r..r + 2]);
+            i -= 2;
+            frac -= 2;
+        }
+        if frac == 1 {
+            i -= 1;
+            out[i] = b'0' + (n % 10) as u8;
+            n /= 10;
+        }
+        if point > 0 {
+            i -= 1;
+            out[i] = b'.';
+        }
+        while i >= 2 {
+            let r = (n % 100) as usize * 2;
+            n /= 100;
+            out[i - 2..i].copy_from_slice(&DIGIT_PAIRS[r..r + 2]);
+            i -= 2;
+        }
+        if i == 1 {
+            out[0] = b'0' + (n % 10) as u8;
+        }
+        self.pos += total;
+    }
+
+    /// `v` with exactly `decimals` (≤ 9) digits after the point: round half
+    /// away from zero on the scaled value; no `-0`; `nan` for non-finite or
+    /// out-of-range values (never produced by the estimator).
+    fn fixed(&mut self, v: f64, decimals: usize) {
+        let scaled = (v * POW10_F64[decimals]).round();
+        if !scaled.is_finite() || scaled.abs() >= 9.0e18 {
+            self.bytes(b"nan");
+            return;
+        }
+        let mut n = scaled as i64;
+        if n < 0 {
+            self.byte(b'-');
+            n = -n;
+        }
+        self.digits(n as u64, decimals);
+    }
+
+    /// A fixed-point cell and its comma.
+    fn cell(&mut self, v: f64, decimals: usize) {
+        self.fixed(v, decimals);
+        self.byte(b',');
+    }
+}
+
+/// Append `v` with exactly `decimals` (≤ 9) digits after the point (round
+/// half away from zero on the scaled value; no `-0`). Much faster than
+/// `{:.N}`, and just as deterministic. Non-finite values (never produced by
+/// the estimator) are written as `nan`.
 pub fn push_fixed(buf: &mut Vec<u8>, v: f64, decimals: u32) {
-    let scale = 10f64.powi(decimals as i32);
-    let scaled = (v * scale).round();
-    if !scaled.is_finite() || scaled.abs() >= 9.0e18 {
-        buf.extend_from_slice(b"nan");
-        return;
-    }
-    let mut n = scaled as i64;
-    if n < 0 {
-        buf.push(b'-');
-        n = -n;
-    }
-    let pow = 10i64.pow(decimals);
-    let int = n / pow;
-    let frac = n % pow;
-    let mut tmp = itoa_buf(int as u64);
-    buf.extend_from_slice(tmp.as_bytes());
-    if decimals > 0 {
-        buf.push(b'.');
-        tmp = itoa_buf(frac as u64);
-        for _ in tmp.len()..decimals as usize {
-            buf.push(b'0');
-        }
-        buf.extend_from_slice(tmp.as_bytes());
-    }
-}
-
-/// Decimal digits of `n` in a stack buffer.
-fn itoa_buf(mut n: u64) -> DigitBuf {
-    let mut d = DigitBuf {
-        b: [0; 20],
-        start: 20,
+    let mut tmp = [0u8; 32];
+    let mut c = Cells {
+        b: &mut tmp,
+        pos: 0,
     };
-    loop {
-        d.start -= 1;
-        d.b[d.start] = b'0' + (n % 10) as u8;
-        n /= 10;
-        if n == 0 {
-            break;
-        }
-    }
-    d
-}
-
-struct DigitBuf {
-    b: [u8; 20],
-    start: usize,
-}
-
-impl DigitBuf {
-    fn as_bytes(&self) -> &[u8] {
-        &self.b[self.start..]
-    }
-    fn len(&self) -> usize {
-        20 - self.start
-    }
+    c.fixed(v, decimals as usize);
+    let n = c.pos;
+    buf.extend_from_slice(&tmp[..n]);
 }
 
 impl<W: Write> EstimatesCsv<W> {
     pub fn new(mut out: W) -> io::Result<EstimatesCsv<W>> {
         writeln!(out, "{HEADER}")?;
         Ok(EstimatesCsv {
-            out,
+            out: Some(out),
             rows: 0,
-            line: Vec::with_capacity(512),
+            buf: vec![0; OUT_CAPACITY + MAX_ROW],
+            len: 0,
         })
     }
 
@@ -94,80 +143,103 @@ impl<W: Write> EstimatesCsv<W> {
     }
 
     pub fn write(&mut self, e: &Estimate) -> io::Result<()> {
-        let b = &mut self.line;
-        b.clear();
-        let f = |b: &mut Vec<u8>, v: f64, d: u32| {
-            push_fixed(b, v, d);
-            b.push(b',');
+        let mut b = Cells {
+            b: &mut self.buf[self.len..self.len + MAX_ROW],
+            pos: 0,
         };
-        b.extend_from_slice(itoa_buf(e.time_us).as_bytes());
-        b.push(b',');
-        b.extend_from_slice(e.mode.name().as_bytes());
-        b.push(b',');
+        b.digits(e.time_us, 0);
+        b.byte(b',');
+        b.bytes(e.mode.name().as_bytes());
+        b.byte(b',');
         match e.lat_lon_alt() {
             Some((lat, lon, alt)) => {
-                f(b, lat, 9);
-                f(b, lon, 9);
-                f(b, alt, 4);
+                b.cell(lat, 9);
+                b.cell(lon, 9);
+                b.cell(alt, 4);
             }
-            None => b.extend_from_slice(b",,,"),
+            None => b.bytes(b",,,"),
         }
         match e.pos_ned_m {
             Some(p) => {
                 for k in 0..3 {
-                    f(b, p[k], 4);
+                    b.cell(p[k], 4);
                 }
             }
-            None => b.extend_from_slice(b",,,"),
+            None => b.bytes(b",,,"),
         }
         for k in 0..3 {
-            f(b, e.vel_ned_mps[k], 4);
+            b.cell(e.vel_ned_mps[k], 4);
         }
         // Keep qw ≥ 0 (q and −q are the same attitude) for readable output.
         let q = e.q_nb.quaternion();
         let s = if q.w < 0.0 { -1.0 } else { 1.0 };
         for c in [q.w, q.i, q.j, q.k] {
-            f(b, s * c, 7);
+            b.cell(s * c, 7);
         }
         let (r, p, y) = e.euler_rad();
         for a in [r, p, y] {
-            f(b, a.to_degrees(), 4);
+            b.cell(a.to_degrees(), 4);
         }
         for k in 0..3 {
-            f(b, e.gyro_bias_radps[k], 7);
+            b.cell(e.gyro_bias_radps[k], 7);
         }
         for k in 0..3 {
-            f(b, e.accel_bias_mps2[k], 5);
+            b.cell(e.accel_bias_mps2[k], 5);
         }
         if e.pos_ned_m.is_some() {
             for k in 0..3 {
-                f(b, e.pos_std_ned_m[k], 4);
+                b.cell(e.pos_std_ned_m[k], 4);
             }
         } else {
-            b.extend_from_slice(b",,,");
+            b.bytes(b",,,");
         }
         for k in 0..3 {
-            f(b, e.vel_std_ned_mps[k], 4);
+            b.cell(e.vel_std_ned_mps[k], 4);
         }
         for k in 0..3 {
-            f(b, e.att_std_rpy_rad[k].to_degrees(), 4);
+            b.cell(e.att_std_rpy_rad[k].to_degrees(), 4);
         }
-        b.extend_from_slice(itoa_buf(e.reset_counter as u64).as_bytes());
-        b.push(b'\n');
-        self.out.write_all(b)?;
+        b.digits(u64::from(e.reset_counter), 0);
+        b.byte(b'\n');
+        self.len += b.pos;
         self.rows += 1;
+        if self.len >= OUT_CAPACITY {
+            self.flush_buf()?;
+        }
+        Ok(())
+    }
+
+    fn flush_buf(&mut self) -> io::Result<()> {
+        if self.len > 0
+            && let Some(out) = self.out.as_mut()
+        {
+            // Cleared first: on an error the rows are not written twice.
+            let n = std::mem::take(&mut self.len);
+            out.write_all(&self.buf[..n])?;
+        }
         Ok(())
     }
 
     pub fn finish(mut self) -> io::Result<W> {
-        self.out.flush()?;
-        Ok(self.out)
+        self.flush_buf()?;
+        let mut out = self.out.take().expect("taken only here");
+        out.flush()?;
+        Ok(out)
+    }
+}
+
+impl<W: Write> Drop for EstimatesCsv<W> {
+    /// Rows still buffered reach the writer even on an early return (the
+    /// error, if any, surfaces on the writer's own flush or not at all, as
+    /// with `BufWriter`).
+    fn drop(&mut self) {
+        let _ = self.flush_buf();
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::push_fixed;
+    use super::*;
 
     fn fx(v: f64, d: u32) -> String {
         let mut b = Vec::new();
@@ -185,5 +257,103 @@ mod tests {
         assert_eq!(fx(0.0, 0), "0");
         assert_eq!(fx(123456.789, 2), "123456.79");
         assert_eq!(fx(f64::NAN, 3), "nan");
+    }
+
+    /// The formatter this one replaced (`{}` on the integer and fraction
+    /// parts), kept as the reference: the output must be byte-identical.
+    fn reference(v: f64, decimals: u32) -> String {
+        let scaled = (v * 10f64.powi(decimals as i32)).round();
+        if !scaled.is_finite() || scaled.abs() >= 9.0e18 {
+            return "nan".into();
+        }
+        let mut n = scaled as i64;
+        let sign = if n < 0 { "-" } else { "" };
+        n = n.abs();
+        let pow = 10i64.pow(decimals);
+        if decimals == 0 {
+            format!("{sign}{n}")
+        } else {
+            format!("{sign}{}.{:0w$}", n / pow, n % pow, w = decimals as usize)
+        }
+    }
+
+    #[test]
+    fn fixed_formatting_equals_the_reference_on_random_values() {
+        let mut s: u64 = 0x2545_F491_4F6C_DD1D;
+        for i in 0..200_000u32 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let mantissa = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let exp = (i % 23) as i32 - 12;
+            let v = mantissa * 10f64.powi(exp);
+            let d = i % 10;
+            assert_eq!(fx(v, d), reference(v, d), "{v:e} with {d} decimals");
+        }
+        for v in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            9.999_999_999,
+            1e17,
+            -8.9e17,
+            9.2e18,
+            f64::INFINITY,
+        ] {
+            for d in 0..10 {
+                assert_eq!(fx(v, d), reference(v, d), "{v:e} with {d} decimals");
+            }
+        }
+    }
+
+    #[test]
+    fn rows_reach_the_writer_across_buffer_flushes_and_on_drop() {
+        use crate::estimator::{Estimate, NavMode};
+        use nalgebra::{SMatrix, UnitQuaternion, Vector3};
+        let e = Estimate {
+            time_us: 123_456_789,
+            mode: NavMode::Navigating,
+            q_nb: UnitQuaternion::from_euler_angles(0.1, -0.2, 2.5),
+            vel_ned_mps: Vector3::new(1.25, -0.5, 0.01),
+            pos_ned_m: None,
+            pos_rel_start_ned_m: Vector3::zeros(),
+            frame: None,
+            gyro_bias_radps: Vector3::new(1e-3, -2e-3, 3e-4),
+            accel_bias_mps2: Vector3::new(0.01, 0.02, -0.03),
+            angular_rate_body_radps: Vector3::zeros(),
+            gyro_bias_std_radps: Vector3::zeros(),
+            pos_std_ned_m: Vector3::new(1.0, 1.0, 2.0),
+            vel_std_ned_mps: Vector3::new(0.1, 0.1, 0.2),
+            att_std_rpy_rad: Vector3::new(0.01, 0.01, 0.05),
+            cov_att_vel_pos: SMatrix::zeros(),
+            reset_counter: 3,
+        };
+        let want = "123456789,navigating,,,,,,,1.2500,-0.5000,0.0100,";
+        let rows = 5000; // ~150 bytes each: several buffer flushes
+        let mut w = EstimatesCsv::new(Vec::new()).unwrap();
+        for _ in 0..rows {
+            w.write(&e).unwrap();
+        }
+        let out = String::from_utf8(w.finish().unwrap()).unwrap();
+        let lines: Vec<&str> = out.lines().collect();
+        assert_eq!(lines.len(), rows + 1);
+        assert_eq!(lines[0], HEADER);
+        assert!(lines[1].starts_with(want), "{}", lines[1]);
+        assert!(
+            lines[1].ends_with(",,,0.1000,0.1000,0.2000,0.5730,0.5730,2.8648,3"),
+            "{}",
+            lines[1]
+        );
+        assert!(lines.iter().skip(1).all(|l| *l == lines[1]));
+        assert_eq!(lines[1].split(',').count(), HEADER.split(',').count());
+
+        // Dropped without finish (an early return): the buffered rows still arrive.
+        let mut sink = Vec::new();
+        {
+            let mut w = EstimatesCsv::new(&mut sink).unwrap();
+            w.write(&e).unwrap();
+        }
+        assert_eq!(String::from_utf8(sink).unwrap().lines().count(), 2);
     }
 }
