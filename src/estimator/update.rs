@@ -192,18 +192,19 @@ pub fn fuse<const M: usize>(
     let dx = k * meas.innovation;
     let w = k * s_mat - s;
     let new_p = joseph_upper_mirrored(p, &k, &s, &w, floors);
-    if !new_p.iter().all(|v| v.is_finite()) || !dx.iter().all(|v| v.is_finite()) {
+    let Some(new_p) = new_p.filter(|_| dx.iter().all(|v| v.is_finite())) else {
         status.record(Outcome::Invalid, time_us);
         return (Outcome::Invalid, zero);
-    }
+    };
     *p = new_p;
     status.record(Outcome::Fused, time_us);
     (Outcome::Fused, dx)
 }
 
 /// `P' = sym(P) + W Kᵀ − K sᵀ` on the upper triangle, mirrored, with the
-/// variance floors applied (see [`fuse`]). Column `j` of the upper triangle
-/// is `P[0..=j, j] + Σ_m (W[0..=j, m] K[j, m] − K[0..=j, m] s[j, m])`:
+/// variance floors applied (see [`fuse`]); `None` if any entry is not
+/// finite. Column `j` of the upper triangle is
+/// `P[0..=j, j] + Σ_m (W[0..=j, m] K[j, m] − K[0..=j, m] s[j, m])`:
 /// contiguous AXPYs over the column-major storage.
 fn joseph_upper_mirrored<const M: usize>(
     p: &Cov,
@@ -211,32 +212,37 @@ fn joseph_upper_mirrored<const M: usize>(
     s: &SMatrix<f64, N, M>,
     w: &SMatrix<f64, N, M>,
     floors: &[f64; N],
-) -> Cov {
+) -> Option<Cov> {
+    let (ps, ks, ss, ws) = (p.as_slice(), k.as_slice(), s.as_slice(), w.as_slice());
     let mut out = Cov::zeros();
+    let os = out.as_mut_slice();
+    let mut finite = true;
     for j in 0..N {
         let mut col = [0.0f64; N];
-        for (i, c) in col.iter_mut().enumerate().take(j + 1) {
-            // The symmetric part of the incoming P (it is symmetric up to
-            // the rounding of the covariance propagation).
-            *c = 0.5 * (p[(i, j)] + p[(j, i)]);
+        let col = &mut col[..=j];
+        // The symmetric part of the incoming P (symmetric up to the
+        // rounding of the covariance propagation).
+        for (i, c) in col.iter_mut().enumerate() {
+            *c = 0.5 * (ps[j * N + i] + ps[i * N + j]);
         }
         for m in 0..M {
-            let kj = k[(j, m)];
-            let sj = s[(j, m)];
-            let (wc, kc) = (w.column(m), k.column(m));
-            for i in 0..=j {
-                col[i] += wc[i] * kj - kc[i] * sj;
+            let (kj, sj) = (ks[m * N + j], ss[m * N + j]);
+            let wc = &ws[m * N..m * N + j + 1];
+            let kc = &ks[m * N..m * N + j + 1];
+            for ((c, &wi), &ki) in col.iter_mut().zip(wc).zip(kc) {
+                *c += wi * kj - ki * sj;
             }
         }
         if col[j] < floors[j] {
             col[j] = floors[j];
         }
-        for i in 0..=j {
-            out[(i, j)] = col[i];
-            out[(j, i)] = col[i];
+        finite &= col.iter().fold(true, |a, v| a & v.is_finite());
+        os[j * N..j * N + j + 1].copy_from_slice(col);
+        for (i, &c) in col.iter().enumerate() {
+            os[i * N + j] = c;
         }
     }
-    out
+    finite.then_some(out)
 }
 
 /// `P ← (P + Pᵀ)/2`, then raise any variance below its floor (and keep the
