@@ -88,27 +88,102 @@ impl Cells<'_> {
         self.pos += total;
     }
 
-    /// `v` with exactly `decimals` (≤ 9) digits after the point: round half
-    /// away from zero on the scaled value; no `-0`; `nan` for non-finite or
+    /// `v` with exactly `D` (≤ 9) digits after the point: round half away
+    /// from zero on the scaled value; no `-0`; `nan` for non-finite or
     /// out-of-range values (never produced by the estimator).
-    fn fixed(&mut self, v: f64, decimals: usize) {
-        let scaled = (v * POW10_F64[decimals]).round();
-        if !scaled.is_finite() || scaled.abs() >= 9.0e18 {
+    fn fixed<const D: usize>(&mut self, v: f64) {
+        let x = v * POW10_F64[D];
+        // |x| ≥ 2^53 is an integer, so testing before rounding is the same
+        // as after.
+        if !x.is_finite() || x.abs() >= 9.0e18 {
             self.bytes(b"nan");
             return;
         }
-        let mut n = scaled as i64;
+        let n = round_half_away(x);
         if n < 0 {
             self.byte(b'-');
-            n = -n;
         }
-        self.digits(n as u64, decimals);
+        let n = n.unsigned_abs();
+        let pow = POW10_U64[D];
+        let (int, frac) = (n / pow, n % pow);
+        if int >= 10_000_000_000_000_000 {
+            self.digits(n, D); // more than 16 integer digits: never in practice
+            return;
+        }
+        // Integer part without leading zeros (at least one digit), then the
+        // fraction zero-padded to D digits: fixed 16-byte stores, the cursor
+        // advanced by the digits kept (the row buffer has the room).
+        let raw = digits16(int);
+        let lead = (raw.trailing_zeros() / 8).min(15);
+        self.put16((raw + ASCII_ZEROS) >> (8 * lead), 16 - lead as usize);
+        if D > 0 {
+            self.byte(b'.');
+            let raw = digits16(frac);
+            self.put16((raw + ASCII_ZEROS) >> (8 * (16 - D)), D);
+        }
+    }
+
+    /// Store 16 bytes (little-endian `v`) at the cursor; advance by `keep`.
+    fn put16(&mut self, v: u128, keep: usize) {
+        self.b[self.pos..self.pos + 16].copy_from_slice(&v.to_le_bytes());
+        self.pos += keep;
     }
 
     /// A fixed-point cell and its comma.
-    fn cell(&mut self, v: f64, decimals: usize) {
-        self.fixed(v, decimals);
+    fn cell<const D: usize>(&mut self, v: f64) {
+        self.fixed::<D>(v);
         self.byte(b',');
+    }
+}
+
+/// `10^d` as integers.
+const POW10_U64: [u64; 10] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+];
+/// b'0' in each of 16 bytes.
+const ASCII_ZEROS: u128 = 0x3030_3030_3030_3030_3030_3030_3030_3030;
+
+/// The 8 decimal digits of `v < 10^8` as byte values 0–9, most significant
+/// in the lowest byte (SWAR: split in 4-digit lanes of 32 bits, then 2-digit
+/// lanes of 16 bits, then digits; each split is a multiply by a reciprocal,
+/// `⌊x·5243/2^19⌋ = ⌊x/100⌋` for x < 10⁴ and `⌊x·103/2^10⌋ = ⌊x/10⌋` for
+/// x < 100, with no carry between lanes).
+fn digits8(v: u32) -> u64 {
+    let x = u64::from(v / 10_000) | (u64::from(v % 10_000) << 32);
+    let q = ((x * 5243) >> 19) & 0x0000_007F_0000_007F;
+    let z = q | ((x - q * 100) << 16);
+    let t = ((z * 103) >> 10) & 0x000F_000F_000F_000F;
+    t | ((z - t * 10) << 8)
+}
+
+/// The 16 decimal digits of `n < 10^16`, as [`digits8`] (zero-padded).
+fn digits16(n: u64) -> u128 {
+    let hi = (n / 100_000_000) as u32;
+    let lo = (n % 100_000_000) as u32;
+    u128::from(digits8(hi)) | (u128::from(digits8(lo)) << 64)
+}
+
+/// `x.round() as i64` for |x| < 9e18, without the library call `round` is
+/// on baseline x86-64 (no SSE4.1): truncate, then the fraction `x − trunc(x)`,
+/// exact in f64, decides (half away from zero, as `f64::round`).
+fn round_half_away(x: f64) -> i64 {
+    let t = x as i64;
+    let frac = x - t as f64;
+    if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
     }
 }
 
@@ -117,12 +192,23 @@ impl Cells<'_> {
 /// `{:.N}`, and just as deterministic. Non-finite values (never produced by
 /// the estimator) are written as `nan`.
 pub fn push_fixed(buf: &mut Vec<u8>, v: f64, decimals: u32) {
-    let mut tmp = [0u8; 32];
+    let mut tmp = [0u8; 64];
     let mut c = Cells {
         b: &mut tmp,
         pos: 0,
     };
-    c.fixed(v, decimals as usize);
+    match decimals {
+        0 => c.fixed::<0>(v),
+        1 => c.fixed::<1>(v),
+        2 => c.fixed::<2>(v),
+        3 => c.fixed::<3>(v),
+        4 => c.fixed::<4>(v),
+        5 => c.fixed::<5>(v),
+        6 => c.fixed::<6>(v),
+        7 => c.fixed::<7>(v),
+        8 => c.fixed::<8>(v),
+        _ => c.fixed::<9>(v),
+    }
     let n = c.pos;
     buf.extend_from_slice(&tmp[..n]);
 }
@@ -153,51 +239,51 @@ impl<W: Write> EstimatesCsv<W> {
         b.byte(b',');
         match e.lat_lon_alt() {
             Some((lat, lon, alt)) => {
-                b.cell(lat, 9);
-                b.cell(lon, 9);
-                b.cell(alt, 4);
+                b.cell::<9>(lat);
+                b.cell::<9>(lon);
+                b.cell::<4>(alt);
             }
             None => b.bytes(b",,,"),
         }
         match e.pos_ned_m {
             Some(p) => {
                 for k in 0..3 {
-                    b.cell(p[k], 4);
+                    b.cell::<4>(p[k]);
                 }
             }
             None => b.bytes(b",,,"),
         }
         for k in 0..3 {
-            b.cell(e.vel_ned_mps[k], 4);
+            b.cell::<4>(e.vel_ned_mps[k]);
         }
         // Keep qw ≥ 0 (q and −q are the same attitude) for readable output.
         let q = e.q_nb.quaternion();
         let s = if q.w < 0.0 { -1.0 } else { 1.0 };
         for c in [q.w, q.i, q.j, q.k] {
-            b.cell(s * c, 7);
+            b.cell::<7>(s * c);
         }
         let (r, p, y) = e.euler_rad();
         for a in [r, p, y] {
-            b.cell(a.to_degrees(), 4);
+            b.cell::<4>(a.to_degrees());
         }
         for k in 0..3 {
-            b.cell(e.gyro_bias_radps[k], 7);
+            b.cell::<7>(e.gyro_bias_radps[k]);
         }
         for k in 0..3 {
-            b.cell(e.accel_bias_mps2[k], 5);
+            b.cell::<5>(e.accel_bias_mps2[k]);
         }
         if e.pos_ned_m.is_some() {
             for k in 0..3 {
-                b.cell(e.pos_std_ned_m[k], 4);
+                b.cell::<4>(e.pos_std_ned_m[k]);
             }
         } else {
             b.bytes(b",,,");
         }
         for k in 0..3 {
-            b.cell(e.vel_std_ned_mps[k], 4);
+            b.cell::<4>(e.vel_std_ned_mps[k]);
         }
         for k in 0..3 {
-            b.cell(e.att_std_rpy_rad[k].to_degrees(), 4);
+            b.cell::<4>(e.att_std_rpy_rad[k].to_degrees());
         }
         b.digits(u64::from(e.reset_counter), 0);
         b.byte(b'\n');
