@@ -70,19 +70,28 @@ impl Geodetic {
 
     /// Inverse of [`Geodetic::to_ecef`], by Bowring's iteration (converges to
     /// sub-millimetre in 3 iterations for any height a drone reaches).
+    ///
+    /// The latitude is carried as the direction of the vector
+    /// `(r (1 − e² N/(N+h)), z)` (`tan φ` is its slope), so `sin φ` and
+    /// `cos φ` come from one square root instead of `atan2` + `sin` + `cos`
+    /// per iteration (this runs once per estimates-CSV row); the height is
+    /// `h = r cos φ + z sin φ − a √(1 − e² sin²φ)`, which, unlike `r / cos φ − N`,
+    /// stays exact near the poles.
     pub fn from_ecef(p: &Vector3<f64>) -> Geodetic {
         let lon = p.y.atan2(p.x);
         let r = (p.x * p.x + p.y * p.y).sqrt();
-        let mut lat = p.z.atan2(r * (1.0 - WGS84_E2));
+        let mut rho = r * (1.0 - WGS84_E2);
         let mut alt = 0.0;
         for _ in 0..5 {
-            let sl = lat.sin();
-            let n = WGS84_A / (1.0 - WGS84_E2 * sl * sl).sqrt();
-            alt = r / lat.cos() - n;
-            lat = p.z.atan2(r * (1.0 - WGS84_E2 * n / (n + alt)));
+            let inv = 1.0 / (rho * rho + p.z * p.z).sqrt();
+            let (sl, cl) = (p.z * inv, rho * inv);
+            let w = (1.0 - WGS84_E2 * sl * sl).sqrt();
+            let n = WGS84_A / w;
+            alt = r * cl + p.z * sl - WGS84_A * w;
+            rho = r * (1.0 - WGS84_E2 * n / (n + alt));
         }
         Geodetic {
-            lat_rad: lat,
+            lat_rad: p.z.atan2(rho),
             lon_rad: lon,
             alt_m: alt,
         }
@@ -158,6 +167,50 @@ mod tests {
         assert!((back.lat_rad - g.lat_rad).abs() < 1e-12);
         assert!((back.lon_rad - g.lon_rad).abs() < 1e-12);
         assert!((back.alt_m - g.alt_m).abs() < 1e-6);
+    }
+
+    /// The iteration this one replaced (`atan2`/`sin`/`cos` each step).
+    fn from_ecef_trig(p: &Vector3<f64>) -> Geodetic {
+        let lon = p.y.atan2(p.x);
+        let r = (p.x * p.x + p.y * p.y).sqrt();
+        let mut lat = p.z.atan2(r * (1.0 - WGS84_E2));
+        let mut alt = 0.0;
+        for _ in 0..5 {
+            let sl = lat.sin();
+            let n = WGS84_A / (1.0 - WGS84_E2 * sl * sl).sqrt();
+            alt = r / lat.cos() - n;
+            lat = p.z.atan2(r * (1.0 - WGS84_E2 * n / (n + alt)));
+        }
+        Geodetic {
+            lat_rad: lat,
+            lon_rad: lon,
+            alt_m: alt,
+        }
+    }
+
+    #[test]
+    fn trig_free_inverse_equals_the_trig_iteration_and_round_trips() {
+        for lat_deg in (-89..=89).step_by(2) {
+            for alt in [-400.0, 0.0, 584.0, 3000.0, 12_000.0] {
+                let g = Geodetic::from_deg(lat_deg as f64 + 0.123, 149.165, alt);
+                let e = g.to_ecef();
+                let (a, b) = (Geodetic::from_ecef(&e), from_ecef_trig(&e));
+                assert!((a.lat_rad - b.lat_rad).abs() < 1e-14, "lat {lat_deg}");
+                // (The trig form loses ~1e-7 m near the poles, r / cos φ.)
+                assert!(
+                    (a.alt_m - b.alt_m).abs() < 1e-6,
+                    "alt at {lat_deg}: {}",
+                    a.alt_m - b.alt_m
+                );
+                assert_eq!(a.lon_rad, b.lon_rad);
+                assert!((a.lat_rad - g.lat_rad).abs() < 1e-14, "lat {lat_deg}");
+                assert!((a.alt_m - alt).abs() < 1e-7, "alt {lat_deg} {alt}");
+            }
+        }
+        // At a pole the height is still right (r / cos φ would be 0/0).
+        let pole = Geodetic::from_deg(90.0, 0.0, 100.0);
+        let back = Geodetic::from_ecef(&pole.to_ecef());
+        assert!((back.alt_m - 100.0).abs() < 1e-6, "{}", back.alt_m);
     }
 
     #[test]
