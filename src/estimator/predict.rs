@@ -129,46 +129,65 @@ pub fn propagate_covariance(
 
 /// `P ← F P Fᵀ + Q_c T` with `F = I + E`, computed block-wise:
 /// `F P Fᵀ = M + M Eᵀ` with `M = P + E P`, touching only the rows/columns of
-/// attitude, velocity and position (a few thousand flops instead of 2·22³).
+/// attitude, velocity and position (≈ 1000 flops instead of 2·25³).
+///
+/// `E P` changes 9 rows of every column (small 3×3 products on the
+/// contiguous columns of the column-major storage); `M Eᵀ` then only needs
+/// the 9×9 block computed, the rest of its 9 columns being `M`'s rows by
+/// symmetry. Each block is updated before the blocks it reads, so it all
+/// runs in place.
 fn propagate_first_order(p: &mut Cov, acc: &CovAccumulator, noise: &ProcessNoise) {
-    let e_att_bg = -acc.r_dt;
-    let e_vel_att = -skew(&acc.f_n_dt);
-    let e_vel_ba = -acc.r_dt;
+    let e_att_bg = -acc.r_dt; // δθ ← −R T δb_g
+    let e_vel_att = -skew(&acc.f_n_dt); // δv ← −[R f T]× δθ
+    let e_vel_ba = -acc.r_dt; // δv ← −R T δb_a
     let t = acc.dt_s;
+    let ps = p.as_mut_slice();
 
-    // M = P + E P (rows ATT, VEL, POS), from the original rows of P; in place.
-    let row_att = e_att_bg * p.fixed_view::<3, N>(BG, 0);
-    let row_vel = e_vel_att * p.fixed_view::<3, N>(ATT, 0) + e_vel_ba * p.fixed_view::<3, N>(BA, 0);
-    let row_pos = p.fixed_view::<3, N>(VEL, 0) * t;
-    {
-        let mut v = p.fixed_view_mut::<3, N>(ATT, 0);
-        v += &row_att;
-    }
-    {
-        let mut v = p.fixed_view_mut::<3, N>(VEL, 0);
-        v += &row_vel;
-    }
-    {
-        let mut v = p.fixed_view_mut::<3, N>(POS, 0);
-        v += &row_pos;
+    // M = P + E P: rows ATT, VEL, POS of every column.
+    for col in ps.chunks_exact_mut(N) {
+        let v3 = |c: &[f64], at: usize| Vector3::new(c[at], c[at + 1], c[at + 2]);
+        let (att, vel, bg, ba) = (v3(col, ATT), v3(col, VEL), v3(col, BG), v3(col, BA));
+        let d_att = e_att_bg * bg;
+        let d_vel = e_vel_att * att + e_vel_ba * ba;
+        for k in 0..3 {
+            col[POS + k] += t * vel[k];
+            col[VEL + k] += d_vel[k];
+            col[ATT + k] += d_att[k];
+        }
     }
 
-    // P' = M + M Eᵀ (columns ATT, VEL, POS), from the original columns of M.
-    let col_att = p.fixed_view::<N, 3>(0, BG) * e_att_bg.transpose();
-    let col_vel = p.fixed_view::<N, 3>(0, ATT) * e_vel_att.transpose()
-        + p.fixed_view::<N, 3>(0, BA) * e_vel_ba.transpose();
-    let col_pos = p.fixed_view::<N, 3>(0, VEL) * t;
-    {
-        let mut v = p.fixed_view_mut::<N, 3>(0, ATT);
-        v += &col_att;
+    // P' = M + M Eᵀ: columns ATT, VEL, POS. Rows 9.. of those columns are
+    // rows of F P Fᵀ whose F row is the identity, i.e. (P Fᵀ)[r, c] =
+    // (F P)[c, r] = M[c, r] (P symmetric): copied from the rows M already
+    // holds. Only the 9×9 block of attitude, velocity and position is
+    // computed, from the original columns of M (position first: it reads
+    // the old velocity; velocity reads the old attitude).
+    const AVP: usize = 9;
+    let axpy = |ps: &mut [f64], dst: usize, a: f64, src: usize| {
+        if a != 0.0 {
+            for r in 0..AVP {
+                ps[dst * N + r] += a * ps[src * N + r];
+            }
+        }
+    };
+    for k in 0..3 {
+        axpy(ps, POS + k, t, VEL + k);
     }
-    {
-        let mut v = p.fixed_view_mut::<N, 3>(0, VEL);
-        v += &col_vel;
+    for k in 0..3 {
+        for l in 0..3 {
+            axpy(ps, VEL + k, e_vel_att[(k, l)], ATT + l);
+            axpy(ps, VEL + k, e_vel_ba[(k, l)], BA + l);
+        }
     }
-    {
-        let mut v = p.fixed_view_mut::<N, 3>(0, POS);
-        v += &col_pos;
+    for k in 0..3 {
+        for l in 0..3 {
+            axpy(ps, ATT + k, e_att_bg[(k, l)], BG + l);
+        }
+    }
+    for c in 0..AVP {
+        for r in AVP..N {
+            ps[c * N + r] = ps[r * N + c];
+        }
     }
 
     for i in 0..GPS_ERR {
@@ -181,11 +200,18 @@ fn propagate_first_order(p: &mut Cov, acc: &CovAccumulator, noise: &ProcessNoise
 /// (both discretizations: the scalar solution is closed-form).
 fn propagate_gauss_markov(p: &mut Cov, noise: &ProcessNoise, t: f64) {
     let phi = (-t / noise.gps_err_tau_s).exp();
-    for i in GPS_ERR..N {
-        for j in 0..N {
-            p[(i, j)] *= phi;
-            p[(j, i)] *= phi;
+    // Rows GPS_ERR.. of every column, then the (contiguous) columns GPS_ERR..:
+    // the block of both gets φ², as Φ P Φᵀ requires.
+    let ps = p.as_mut_slice();
+    for col in ps.chunks_exact_mut(N) {
+        for v in &mut col[GPS_ERR..] {
+            *v *= phi;
         }
+    }
+    for v in &mut ps[GPS_ERR * N..] {
+        *v *= phi;
+    }
+    for i in GPS_ERR..N {
         p[(i, i)] += noise.qc_diag[i] * (1.0 - phi * phi);
     }
 }
@@ -306,6 +332,27 @@ mod tests {
             "{}",
             (p - dense).abs().max()
         );
+    }
+
+    #[test]
+    fn gauss_markov_decay_equals_dense_phi_p_phi_t() {
+        let p0 = test_p();
+        let mut noise = test_noise();
+        noise.gps_err_tau_s = 0.5;
+        let t = 0.01;
+        let phi = (-t / noise.gps_err_tau_s).exp();
+        let mut f = Cov::identity();
+        for i in GPS_ERR..N {
+            f[(i, i)] = phi;
+        }
+        let mut dense = f * p0 * f.transpose();
+        for i in GPS_ERR..N {
+            dense[(i, i)] += noise.qc_diag[i] * (1.0 - phi * phi);
+        }
+        let mut p = p0;
+        propagate_gauss_markov(&mut p, &noise, t);
+        assert!((p - dense).abs().max() < 1e-15);
+        assert!(p[(GPS_ERR, GPS_ERR + 1)] < p0[(GPS_ERR, GPS_ERR + 1)]);
     }
 
     /// The two discretizations agree to O(Δt²): halving Δt quarters the gap;
