@@ -106,41 +106,25 @@ fn accumulator() -> CovAccumulator {
 #[divan::bench]
 fn covariance_step_first_order(b: Bencher) {
     let noise = process_noise(&Config::embedded_default().estimator_options());
-    b.bench(|| {
-        let mut p = covariance();
-        let mut acc = accumulator();
-        propagate_covariance(&mut p, &mut acc, &noise, Discretization::FirstOrder);
-        black_box(p)
-    });
+    b.with_inputs(|| (covariance(), accumulator()))
+        .bench_local_refs(|(p, acc)| {
+            propagate_covariance(p, acc, &noise, Discretization::FirstOrder)
+        });
 }
 
 #[divan::bench]
 fn covariance_step_exact_van_loan(b: Bencher) {
     let noise = process_noise(&Config::embedded_default().estimator_options());
-    b.bench(|| {
-        let mut p = covariance();
-        let mut acc = accumulator();
-        propagate_covariance(&mut p, &mut acc, &noise, Discretization::Exact);
-        black_box(p)
-    });
+    b.with_inputs(|| (covariance(), accumulator()))
+        .bench_local_refs(|(p, acc)| propagate_covariance(p, acc, &noise, Discretization::Exact));
 }
 
-/// One fusion through the shared update routine, from the same `P` each time.
+/// One fusion through the shared update routine, from the same `P` each
+/// time (its construction is not timed).
 fn bench_fuse<const M: usize>(b: Bencher, m: &Measurement<M>) {
     let gate = Gate::from_sigma(5.0);
-    b.bench(|| {
-        let mut p = covariance();
-        let mut st = AidStatus::new("bench");
-        black_box(fuse(
-            &mut p,
-            m,
-            &gate,
-            &StateMask::all(),
-            &[0.0; N],
-            &mut st,
-            0,
-        ))
-    });
+    b.with_inputs(|| (covariance(), AidStatus::new("bench")))
+        .bench_local_refs(|(p, st)| fuse(p, m, &gate, &StateMask::all(), &[0.0; N], st, 0));
 }
 
 #[divan::bench]

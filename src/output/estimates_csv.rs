@@ -104,23 +104,39 @@ impl Cells<'_> {
             self.byte(b'-');
         }
         let n = n.unsigned_abs();
-        let pow = POW10_U64[D];
-        let (int, frac) = (n / pow, n % pow);
-        if int >= 10_000_000_000_000_000 {
-            self.digits(n, D); // more than 16 integer digits: never in practice
-            return;
-        }
-        // Integer part without leading zeros (at least one digit), then the
-        // fraction zero-padded to D digits: fixed 16-byte stores, the cursor
+        // The digits of n, most significant first (SWAR), leading zeros
+        // dropped down to D + 1 digits, then the integer digits, the point
+        // and the D decimals as fixed 8- or 16-byte stores, the cursor
         // advanced by the digits kept (the row buffer has the room).
-        let raw = digits16(int);
-        let lead = (raw.trailing_zeros() / 8).min(15);
-        self.put16((raw + ASCII_ZEROS) >> (8 * lead), 16 - lead as usize);
-        if D > 0 {
-            self.byte(b'.');
-            let raw = digits16(frac);
-            self.put16((raw + ASCII_ZEROS) >> (8 * (16 - D)), D);
+        if D <= 7 && n < 100_000_000 {
+            let raw = digits8(n as u32);
+            let nd = (8 - (raw.trailing_zeros() / 8) as usize).max(D + 1);
+            let v = (raw + ASCII_ZEROS_8) >> (8 * (8 - nd));
+            let ni = nd - D;
+            self.put8(v, ni);
+            if D > 0 {
+                self.byte(b'.');
+                self.put8(v >> (8 * ni), D);
+            }
+        } else if n < 10_000_000_000_000_000 {
+            let raw = digits16(n);
+            let nd = (16 - (raw.trailing_zeros() / 8) as usize).max(D + 1);
+            let v = (raw + ASCII_ZEROS) >> (8 * (16 - nd));
+            let ni = nd - D;
+            self.put16(v, ni);
+            if D > 0 {
+                self.byte(b'.');
+                self.put16(v >> (8 * ni), D);
+            }
+        } else {
+            self.digits(n, D); // beyond 16 digits: never in practice
         }
+    }
+
+    /// Store 8 bytes (little-endian `v`) at the cursor; advance by `keep`.
+    fn put8(&mut self, v: u64, keep: usize) {
+        self.b[self.pos..self.pos + 8].copy_from_slice(&v.to_le_bytes());
+        self.pos += keep;
     }
 
     /// Store 16 bytes (little-endian `v`) at the cursor; advance by `keep`.
@@ -136,21 +152,9 @@ impl Cells<'_> {
     }
 }
 
-/// `10^d` as integers.
-const POW10_U64: [u64; 10] = [
-    1,
-    10,
-    100,
-    1_000,
-    10_000,
-    100_000,
-    1_000_000,
-    10_000_000,
-    100_000_000,
-    1_000_000_000,
-];
-/// b'0' in each of 16 bytes.
+/// b'0' in each of 16 (8) bytes.
 const ASCII_ZEROS: u128 = 0x3030_3030_3030_3030_3030_3030_3030_3030;
+const ASCII_ZEROS_8: u64 = 0x3030_3030_3030_3030;
 
 /// The 8 decimal digits of `v < 10^8` as byte values 0–9, most significant
 /// in the lowest byte (SWAR: split in 4-digit lanes of 32 bits, then 2-digit
