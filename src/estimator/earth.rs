@@ -88,7 +88,13 @@ impl Geodetic {
             let w = (1.0 - WGS84_E2 * sl * sl).sqrt();
             let n = WGS84_A / w;
             alt = r * cl + p.z * sl - WGS84_A * w;
-            rho = r * (1.0 - WGS84_E2 * n / (n + alt));
+            let next = r * (1.0 - WGS84_E2 * n / (n + alt));
+            // Converged (to a few ulps; usually after 2–3 iterations).
+            let done = (next - rho).abs() <= 1e-15 * rho;
+            rho = next;
+            if done {
+                break;
+            }
         }
         Geodetic {
             lat_rad: p.z.atan2(rho),

@@ -36,7 +36,7 @@ pub mod rest;
 pub mod state;
 pub mod update;
 
-use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use tracing::{info, warn};
 
 pub use estimate::{Estimate, NavMode};
@@ -54,7 +54,7 @@ use self::predict::{Discretization, ProcessNoise};
 use self::rest::{RestDetector, RestThresholds};
 use self::state::{
     ATT, BA, BBARO, BG, CORE, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask,
-    VEL,
+    VEL, yaw_cos_sin,
 };
 use self::update::AidStatus;
 use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
@@ -713,8 +713,8 @@ impl Estimator {
 
     fn att_std_rpy(&self) -> Vector3<f64> {
         let p_att = self.core.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
-        let (_, _, yaw) = self.core.x.q_nb.euler_angles();
-        let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner();
+        let (c, s) = yaw_cos_sin(&self.core.r_nb());
+        let rz = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
         let p_h = rz.transpose() * p_att * rz;
         Vector3::new(
             p_h[(0, 0)].max(0.0).sqrt(),

@@ -65,9 +65,10 @@ pub fn integrate_nominal(
     gravity_n: &Vector3<f64>,
 ) -> (Matrix3<f64>, Vector3<f64>) {
     let dt = step.dt_s;
-    let dq_body = UnitQuaternion::from_scaled_axis(step.omega_ib_b * dt);
     let half_body = UnitQuaternion::from_scaled_axis(step.omega_ib_b * (0.5 * dt));
-    let dq_nav = UnitQuaternion::from_scaled_axis(-earth_rate_n * dt);
+    // Exp(ω Δt) = Exp(ω Δt/2)²: one exponential map instead of two.
+    let dq_body = half_body * half_body;
+    let dq_nav = exp_small(&(-earth_rate_n * dt));
     let r_mid = (x.q_nb * half_body).to_rotation_matrix().into_inner();
     x.q_nb = dq_nav * x.q_nb * dq_body;
     // Re-normalize against round-off drift over millions of products.
@@ -79,6 +80,25 @@ pub fn integrate_nominal(
     x.vel_ned_mps += a_n * dt;
     x.pos_ned_m += (v0 + x.vel_ned_mps) * (0.5 * dt);
     (r_mid, f_n)
+}
+
+/// `Exp(v)` as a unit quaternion; for |v| < 1e-4 rad (the earth's rotation
+/// over an IMU step is ~4e-7 rad) by its series, `(1 − θ²/8, v (1/2 − θ²/48))`,
+/// whose first omitted terms (θ⁴/384, θ⁴/3840) are below 3e-19: exact in
+/// f64, without the square root and sin/cos of the general map.
+pub fn exp_small(v: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let theta2 = v.norm_squared();
+    if theta2 < 1e-8 {
+        let xyz = v * (0.5 - theta2 / 48.0);
+        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+            1.0 - theta2 / 8.0,
+            xyz.x,
+            xyz.y,
+            xyz.z,
+        ))
+    } else {
+        UnitQuaternion::from_scaled_axis(*v)
+    }
 }
 
 /// IMU quantities accumulated between two covariance propagations.
@@ -440,6 +460,20 @@ mod tests {
         }
         let euler_err = (truth.inverse() * UnitQuaternion::new_normalize(q)).angle();
         assert!(euler_err > 100.0 * err.max(1e-12), "euler {euler_err}");
+    }
+
+    #[test]
+    fn small_angle_exponential_equals_the_general_map() {
+        for k in 0..100 {
+            let s = 10f64.powi(-(k % 12) - 5) * (1.0 + 0.01 * k as f64);
+            let v = Vector3::new(0.3, -0.8, 0.52) * s;
+            let (a, b) = (exp_small(&v), UnitQuaternion::from_scaled_axis(v));
+            assert!((a.coords - b.coords).norm() < 3e-16, "{s:e}");
+            assert!((a.norm() - 1.0).abs() < 3e-16);
+        }
+        let v = Vector3::new(0.3, 0.2, -0.1);
+        assert_eq!(exp_small(&v), UnitQuaternion::from_scaled_axis(v));
+        assert_eq!(exp_small(&Vector3::zeros()), UnitQuaternion::identity());
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! i.e. `R_nb = (I + [δθ]×) R̂_nb`, with `δθ` expressed in NED. A yaw error is
 //! then just `δθ_d`, whatever the tilt. The other states are additive.
 
-use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// Error-state dimension.
 pub const N: usize = 25;
@@ -158,7 +158,52 @@ impl StateMask {
     }
 }
 
+/// `(cos ψ, sin ψ)` of the yaw ψ of the ZYX Euler angles of `r_nb`
+/// (`ψ = atan2(R₁₀, R₀₀)`, and 0 at gimbal lock, as nalgebra's
+/// `euler_angles`), from the first column: no atan2 and sin/cos on the
+/// per-IMU-sample path.
+pub fn yaw_cos_sin(r_nb: &Matrix3<f64>) -> (f64, f64) {
+    let h = (r_nb[(0, 0)] * r_nb[(0, 0)] + r_nb[(1, 0)] * r_nb[(1, 0)]).sqrt();
+    if r_nb[(2, 0)].abs() < 1.0 && h > 0.0 {
+        (r_nb[(0, 0)] / h, r_nb[(1, 0)] / h)
+    } else {
+        (1.0, 0.0)
+    }
+}
+
 /// `[v]×`, the skew-symmetric cross-product matrix.
-pub fn skew(v: &Vector3<f64>) -> nalgebra::Matrix3<f64> {
-    nalgebra::Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaw_cos_sin_is_that_of_the_euler_yaw() {
+        for k in 0..200 {
+            let (roll, pitch, yaw) = (
+                0.031 * k as f64 - 3.0,
+                0.0151 * k as f64 - 1.5,
+                0.0313 * k as f64 - 3.1,
+            );
+            let r = UnitQuaternion::from_euler_angles(roll, pitch, yaw)
+                .to_rotation_matrix()
+                .into_inner();
+            let (_, _, psi) = UnitQuaternion::from_euler_angles(roll, pitch, yaw).euler_angles();
+            let (c, s) = yaw_cos_sin(&r);
+            assert!(
+                (c - psi.cos()).abs() < 1e-12 && (s - psi.sin()).abs() < 1e-12,
+                "{k}"
+            );
+        }
+        // Gimbal lock (pitch ±90°): nalgebra's yaw is 0.
+        let r = UnitQuaternion::from_euler_angles(0.3, std::f64::consts::FRAC_PI_2, 1.0)
+            .to_rotation_matrix()
+            .into_inner();
+        let (_, _, psi) = nalgebra::Rotation3::from_matrix_unchecked(r).euler_angles();
+        let (c, s) = yaw_cos_sin(&r);
+        assert!((c - psi.cos()).abs() < 1e-6 && (s - psi.sin()).abs() < 1e-6);
+    }
 }
