@@ -48,7 +48,7 @@ impl History {
 
     pub fn push(&mut self, s: PastState) {
         let cap = self.buf.len();
-        let idx = (self.head + self.len) % cap;
+        let idx = self.ring(self.len);
         self.buf[idx] = PastState {
             time_us: s.time_us,
             vel_ned_mps: s.vel_ned_mps - self.offset_vel,
@@ -57,13 +57,24 @@ impl History {
         if self.len < cap {
             self.len += 1;
         } else {
-            self.head = (self.head + 1) % cap;
+            self.head = self.ring(1);
+        }
+    }
+
+    /// Ring index of entry `i` (`head`, `i` < capacity: a conditional
+    /// subtraction instead of an integer division on every IMU sample).
+    fn ring(&self, i: usize) -> usize {
+        let k = self.head + i;
+        if k >= self.buf.len() {
+            k - self.buf.len()
+        } else {
+            k
         }
     }
 
     /// Entry `i` as stored (without the running offset).
     fn get(&self, i: usize) -> &PastState {
-        &self.buf[(self.head + i) % self.buf.len()]
+        &self.buf[self.ring(i)]
     }
 
     fn corrected(&self, s: &PastState) -> PastState {

@@ -73,8 +73,19 @@ impl RestDetector {
         self.recompute();
     }
 
+    /// Ring index of the `i`-th entry (`head`, `i` < capacity: one
+    /// conditional subtraction instead of an integer division per access).
+    fn ring(&self, i: usize) -> usize {
+        let k = self.head + i;
+        if k >= self.buf.len() {
+            k - self.buf.len()
+        } else {
+            k
+        }
+    }
+
     fn at(&self, i: usize) -> &Entry {
-        &self.buf[(self.head + i) % self.buf.len()]
+        &self.buf[self.ring(i)]
     }
 
     fn pop_front(&mut self) {
@@ -83,7 +94,7 @@ impl RestDetector {
         self.sum_g2 -= e.gyro.component_mul(&e.gyro);
         self.sum_a -= e.accel;
         self.sum_a2 -= e.accel.component_mul(&e.accel);
-        self.head = (self.head + 1) % self.buf.len();
+        self.head = self.ring(1);
         self.len -= 1;
     }
 
@@ -110,7 +121,7 @@ impl RestDetector {
         if self.len == self.buf.len() {
             self.pop_front();
         }
-        let idx = (self.head + self.len) % self.buf.len();
+        let idx = self.ring(self.len);
         self.buf[idx] = Entry {
             time_us,
             gyro,
