@@ -41,11 +41,13 @@ struct Cells<'a> {
 }
 
 impl Cells<'_> {
+    #[inline(always)]
     fn byte(&mut self, c: u8) {
         self.b[self.pos] = c;
         self.pos += 1;
     }
 
+    #[inline(always)]
     fn bytes(&mut self, s: &[u8]) {
         self.b[self.pos..self.pos + s.len()].copy_from_slice(s);
         self.pos += s.len();
@@ -91,6 +93,7 @@ impl Cells<'_> {
     /// `v` with exactly `D` (≤ 9) digits after the point: round half away
     /// from zero on the scaled value; no `-0`; `nan` for non-finite or
     /// out-of-range values (never produced by the estimator).
+    #[inline(always)]
     fn fixed<const D: usize>(&mut self, v: f64) {
         let x = v * POW10_F64[D];
         // |x| ≥ 2^53 is an integer, so testing before rounding is the same
@@ -134,18 +137,21 @@ impl Cells<'_> {
     }
 
     /// Store 8 bytes (little-endian `v`) at the cursor; advance by `keep`.
+    #[inline(always)]
     fn put8(&mut self, v: u64, keep: usize) {
         self.b[self.pos..self.pos + 8].copy_from_slice(&v.to_le_bytes());
         self.pos += keep;
     }
 
     /// Store 16 bytes (little-endian `v`) at the cursor; advance by `keep`.
+    #[inline(always)]
     fn put16(&mut self, v: u128, keep: usize) {
         self.b[self.pos..self.pos + 16].copy_from_slice(&v.to_le_bytes());
         self.pos += keep;
     }
 
     /// A fixed-point cell and its comma.
+    #[inline(always)]
     fn cell<const D: usize>(&mut self, v: f64) {
         self.fixed::<D>(v);
         self.byte(b',');
@@ -161,6 +167,7 @@ const ASCII_ZEROS_8: u64 = 0x3030_3030_3030_3030;
 /// lanes of 16 bits, then digits; each split is a multiply by a reciprocal,
 /// `⌊x·5243/2^19⌋ = ⌊x/100⌋` for x < 10⁴ and `⌊x·103/2^10⌋ = ⌊x/10⌋` for
 /// x < 100, with no carry between lanes).
+#[inline(always)]
 fn digits8(v: u32) -> u64 {
     let x = u64::from(v / 10_000) | (u64::from(v % 10_000) << 32);
     let q = ((x * 5243) >> 19) & 0x0000_007F_0000_007F;
@@ -170,6 +177,7 @@ fn digits8(v: u32) -> u64 {
 }
 
 /// The 16 decimal digits of `n < 10^16`, as [`digits8`] (zero-padded).
+#[inline(always)]
 fn digits16(n: u64) -> u128 {
     let hi = (n / 100_000_000) as u32;
     let lo = (n % 100_000_000) as u32;
@@ -179,6 +187,7 @@ fn digits16(n: u64) -> u128 {
 /// `x.round() as i64` for |x| < 9e18, without the library call `round` is
 /// on baseline x86-64 (no SSE4.1): truncate, then the fraction `x − trunc(x)`,
 /// exact in f64, decides (half away from zero, as `f64::round`).
+#[inline(always)]
 fn round_half_away(x: f64) -> i64 {
     let t = x as i64;
     let frac = x - t as f64;
