@@ -54,7 +54,7 @@ use self::predict::{Discretization, ProcessNoise};
 use self::rest::{RestDetector, RestThresholds};
 use self::state::{
     ATT, BA, BBARO, BG, CORE, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask,
-    VEL, yaw_cos_sin,
+    VEL, nav_block, yaw_cos_sin,
 };
 use self::update::AidStatus;
 use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
@@ -748,7 +748,7 @@ impl Estimator {
             pos_std_ned_m: diag_sqrt(POS),
             vel_std_ned_mps: diag_sqrt(VEL),
             att_std_rpy_rad: self.att_std_rpy(),
-            cov_att_vel_pos: p.fixed_view::<9, 9>(0, 0).into_owned(),
+            cov_att_vel_pos: nav_block(p),
             reset_counter: self.reset_counter,
         }
     }

@@ -158,6 +158,17 @@ impl StateMask {
     }
 }
 
+/// The covariance of (δθ, δv, δp), `P[0..9, 0..9]`, copied column by column
+/// from the column-major storage (nalgebra's generic view copy goes element
+/// by element through a strided iterator; this runs on every IMU sample).
+pub fn nav_block(p: &Cov) -> SMatrix<f64, 9, 9> {
+    let mut out = SMatrix::<f64, 9, 9>::zeros();
+    for (j, col) in out.as_mut_slice().chunks_exact_mut(9).enumerate() {
+        col.copy_from_slice(&p.as_slice()[j * N..j * N + 9]);
+    }
+    out
+}
+
 /// `(cos ψ, sin ψ)` of the yaw ψ of the ZYX Euler angles of `r_nb`
 /// (`ψ = atan2(R₁₀, R₀₀)`, and 0 at gimbal lock, as nalgebra's
 /// `euler_angles`), from the first column: no atan2 and sin/cos on the
@@ -179,6 +190,12 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nav_block_is_the_top_left_of_p() {
+        let p = Cov::from_fn(|i, j| (i * 100 + j) as f64);
+        assert_eq!(nav_block(&p), p.fixed_view::<9, 9>(0, 0).into_owned());
+    }
 
     #[test]
     fn yaw_cos_sin_is_that_of_the_euler_yaw() {

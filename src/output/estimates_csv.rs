@@ -150,6 +150,18 @@ impl Cells<'_> {
         self.pos += keep;
     }
 
+    /// An unsigned integer (SWAR up to 16 digits, as [`Cells::fixed`]).
+    #[inline(always)]
+    fn uint(&mut self, n: u64) {
+        if n < 10_000_000_000_000_000 {
+            let raw = digits16(n);
+            let nd = (16 - (raw.trailing_zeros() / 8) as usize).max(1);
+            self.put16((raw + ASCII_ZEROS) >> (8 * (16 - nd)), nd);
+        } else {
+            self.digits(n, 0);
+        }
+    }
+
     /// A fixed-point cell and its comma.
     #[inline(always)]
     fn cell<const D: usize>(&mut self, v: f64) {
@@ -246,7 +258,7 @@ impl<W: Write> EstimatesCsv<W> {
             b: &mut self.buf[self.len..self.len + MAX_ROW],
             pos: 0,
         };
-        b.digits(e.time_us, 0);
+        b.uint(e.time_us);
         b.byte(b',');
         b.bytes(e.mode.name().as_bytes());
         b.byte(b',');
@@ -298,7 +310,7 @@ impl<W: Write> EstimatesCsv<W> {
         for k in 0..3 {
             b.cell::<4>(e.att_std_rpy_rad[k].to_degrees());
         }
-        b.digits(u64::from(e.reset_counter), 0);
+        b.uint(u64::from(e.reset_counter));
         b.byte(b'\n');
         self.len += b.pos;
         self.rows += 1;
@@ -403,6 +415,29 @@ mod tests {
             for d in 0..10 {
                 assert_eq!(fx(v, d), reference(v, d), "{v:e} with {d} decimals");
             }
+        }
+    }
+
+    #[test]
+    fn integers_are_plain_decimal() {
+        for n in [
+            0u64,
+            7,
+            10,
+            99,
+            1_000,
+            123_456_789_012,
+            9_999_999_999_999_999,
+            u64::MAX,
+        ] {
+            let mut tmp = [0u8; 64];
+            let mut c = Cells {
+                b: &mut tmp,
+                pos: 0,
+            };
+            c.uint(n);
+            let len = c.pos;
+            assert_eq!(std::str::from_utf8(&tmp[..len]).unwrap(), n.to_string());
         }
     }
 
