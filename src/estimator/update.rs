@@ -216,7 +216,6 @@ fn joseph_upper_mirrored<const M: usize>(
     let (ps, ks, ss, ws) = (p.as_slice(), k.as_slice(), s.as_slice(), w.as_slice());
     let mut out = Cov::zeros();
     let os = out.as_mut_slice();
-    let mut finite = true;
     for j in 0..N {
         let mut col = [0.0f64; N];
         let col = &mut col[..=j];
@@ -233,15 +232,19 @@ fn joseph_upper_mirrored<const M: usize>(
                 *c += wi * kj - ki * sj;
             }
         }
-        if col[j] < floors[j] {
-            col[j] = floors[j];
-        }
-        finite &= col.iter().fold(true, |a, v| a & v.is_finite());
         os[j * N..j * N + j + 1].copy_from_slice(col);
         for (i, &c) in col.iter().enumerate() {
             os[i * N + j] = c;
         }
     }
+    // Floors and the finiteness check once the matrix is written (testing
+    // each column right after its stores stalls on store forwarding).
+    for (j, floor) in floors.iter().enumerate() {
+        if os[j * N + j] < *floor {
+            os[j * N + j] = *floor;
+        }
+    }
+    let finite = os.iter().fold(true, |a, v| a & v.is_finite());
     finite.then_some(out)
 }
 
