@@ -191,31 +191,49 @@ pub fn fuse<const M: usize>(
     }
     let dx = k * meas.innovation;
     let w = k * s_mat - s;
-    let new_p = joseph_upper_mirrored(p, &k, &s, &w, floors);
-    let Some(new_p) = new_p.filter(|_| dx.iter().all(|v| v.is_finite())) else {
+    if !(update_is_safe(p, &k, &s, &w) && dx.iter().all(|v| v.is_finite())) {
         status.record(Outcome::Invalid, time_us);
         return (Outcome::Invalid, zero);
-    };
-    *p = new_p;
+    }
+    joseph_upper_mirrored(p, &k, &s, &w, floors);
     status.record(Outcome::Fused, time_us);
     (Outcome::Fused, dx)
 }
 
-/// `P' = sym(P) + W Kᵀ − K sᵀ` on the upper triangle, mirrored, with the
-/// variance floors applied (see [`fuse`]); `None` if any entry is not
-/// finite. Column `j` of the upper triangle is
-/// `P[0..=j, j] + Σ_m (W[0..=j, m] K[j, m] − K[0..=j, m] s[j, m])`:
-/// contiguous AXPYs over the column-major storage.
-fn joseph_upper_mirrored<const M: usize>(
+/// Whether `P' = sym(P) + W Kᵀ − K sᵀ` is certainly finite: every input
+/// finite and bounded so that no sum can overflow (|P|, and each of the M
+/// products of the update terms, below 1e300). Checked before `P` is
+/// touched, so the update can run in place and a rejected update leaves `P`
+/// exactly as it was (NaN anywhere in `P`, `H` or `R` ends here).
+fn update_is_safe<const M: usize>(
     p: &Cov,
     k: &SMatrix<f64, N, M>,
     s: &SMatrix<f64, N, M>,
     w: &SMatrix<f64, N, M>,
+) -> bool {
+    // `|x| < limit` is false for NaN and ±∞; a product of two values below
+    // 1e150 is below 1e300.
+    let below = |v: &[f64], limit: f64| v.iter().fold(true, |ok, x| ok & (x.abs() < limit));
+    below(p.as_slice(), 1e300)
+        && below(k.as_slice(), 1e150)
+        && below(s.as_slice(), 1e150)
+        && below(w.as_slice(), 1e150)
+}
+
+/// `P ← sym(P) + W Kᵀ − K sᵀ` in place on the upper triangle, mirrored,
+/// with the variance floors applied (see [`fuse`]). Column `j` of the upper
+/// triangle is `P[0..=j, j] + Σ_m (W[0..=j, m] K[j, m] − K[0..=j, m] s[j, m])`:
+/// contiguous AXPYs over the column-major storage. In place is safe: step
+/// `j` reads `P[0..=j, j]` and `P[j, 0..=j]`, which no earlier step wrote.
+fn joseph_upper_mirrored<const M: usize>(
+    p: &mut Cov,
+    k: &SMatrix<f64, N, M>,
+    s: &SMatrix<f64, N, M>,
+    w: &SMatrix<f64, N, M>,
     floors: &[f64; N],
-) -> Option<Cov> {
-    let (ps, ks, ss, ws) = (p.as_slice(), k.as_slice(), s.as_slice(), w.as_slice());
-    let mut out = Cov::zeros();
-    let os = out.as_mut_slice();
+) {
+    let (ks, ss, ws) = (k.as_slice(), s.as_slice(), w.as_slice());
+    let ps = p.as_mut_slice();
     for j in 0..N {
         let mut col = [0.0f64; N];
         let col = &mut col[..=j];
@@ -232,20 +250,16 @@ fn joseph_upper_mirrored<const M: usize>(
                 *c += wi * kj - ki * sj;
             }
         }
-        os[j * N..j * N + j + 1].copy_from_slice(col);
+        ps[j * N..j * N + j + 1].copy_from_slice(col);
         for (i, &c) in col.iter().enumerate() {
-            os[i * N + j] = c;
+            ps[i * N + j] = c;
         }
     }
-    // Floors and the finiteness check once the matrix is written (testing
-    // each column right after its stores stalls on store forwarding).
     for (j, floor) in floors.iter().enumerate() {
-        if os[j * N + j] < *floor {
-            os[j * N + j] = *floor;
+        if ps[j * N + j] < *floor {
+            ps[j * N + j] = *floor;
         }
     }
-    let finite = os.iter().fold(true, |a, v| a & v.is_finite());
-    finite.then_some(out)
 }
 
 /// `P ← (P + Pᵀ)/2`, then raise any variance below its floor (and keep the
