@@ -103,9 +103,10 @@ impl Cells<'_> {
             return;
         }
         let n = round_half_away(x);
-        if n < 0 {
-            self.byte(b'-');
-        }
+        // The sign written unconditionally, kept only when negative (no
+        // branch to mispredict on values that hover around zero).
+        self.b[self.pos] = b'-';
+        self.pos += usize::from(n < 0);
         let n = n.unsigned_abs();
         // The digits of n, most significant first (SWAR), leading zeros
         // dropped down to D + 1 digits, then the integer digits, the point
@@ -203,13 +204,8 @@ fn digits16(n: u64) -> u128 {
 fn round_half_away(x: f64) -> i64 {
     let t = x as i64;
     let frac = x - t as f64;
-    if frac >= 0.5 {
-        t + 1
-    } else if frac <= -0.5 {
-        t - 1
-    } else {
-        t
-    }
+    // Branch-free: the fraction's side is as good as random in real data.
+    t + i64::from(frac >= 0.5) - i64::from(frac <= -0.5)
 }
 
 /// Append `v` with exactly `decimals` (≤ 9) digits after the point (round
