@@ -6,9 +6,9 @@
 //!
 //! Run: `cargo bench --bench decode`.
 //!
-//! Measured 2026-12-12 on the shared 2-core build machine (noisy, other
-//! builds running): deframe median 4.1 M frames/s (fastest 8.3 M);
-//! pipeline median 2.2 M frames/s (fastest 4.8 M).
+//! Measured 2026-12-13 on the shared 2-core build machine (load ≈ 1), with
+//! the slicing-by-16 CRC: deframe median 23.9 M frames/s (fastest 25.7 M);
+//! pipeline median 8.5 M frames/s (fastest 8.9 M).
 
 use divan::counter::ItemsCount;
 use mavnav::config::Config;
