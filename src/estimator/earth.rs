@@ -80,6 +80,14 @@ impl Geodetic {
     pub fn from_ecef(p: &Vector3<f64>) -> Geodetic {
         let lon = p.y.atan2(p.x);
         let r = (p.x * p.x + p.y * p.y).sqrt();
+        if r == 0.0 && p.z == 0.0 {
+            // The earth's centre: no direction (the trig form gave this too).
+            return Geodetic {
+                lat_rad: 0.0,
+                lon_rad: lon,
+                alt_m: -WGS84_A,
+            };
+        }
         let mut rho = r * (1.0 - WGS84_E2);
         let mut alt = 0.0;
         for _ in 0..5 {
@@ -213,6 +221,9 @@ mod tests {
                 assert!((a.alt_m - alt).abs() < 1e-7, "alt {lat_deg} {alt}");
             }
         }
+        // The centre of the earth stays finite.
+        let c = Geodetic::from_ecef(&Vector3::zeros());
+        assert!(c.lat_rad.is_finite() && c.alt_m.is_finite());
         // At a pole the height is still right (r / cos φ would be 0/0).
         let pole = Geodetic::from_deg(90.0, 0.0, 100.0);
         let back = Geodetic::from_ecef(&pole.to_ecef());
