@@ -37,7 +37,7 @@ pub mod state;
 pub mod update;
 pub mod vibration;
 
-use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use tracing::{info, warn};
 
 pub use estimate::{Estimate, NavMode};
@@ -55,7 +55,7 @@ use self::predict::{Discretization, ProcessNoise};
 use self::rest::{RestDetector, RestThresholds};
 use self::state::{
     ATT, BA, BBARO, BG, CORE, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask,
-    VEL,
+    VEL, nav_block, yaw_cos_sin,
 };
 use self::update::AidStatus;
 use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
@@ -869,8 +869,8 @@ impl Estimator {
     /// heading frame of `q_nb` (the attitude being reported).
     fn att_std_rpy(&self, q_nb: &UnitQuaternion<f64>) -> Vector3<f64> {
         let p_att = self.core.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
-        let (_, _, yaw) = q_nb.euler_angles();
-        let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner();
+        let (c, s) = yaw_cos_sin(&q_nb.to_rotation_matrix().into_inner());
+        let rz = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
         let p_h = rz.transpose() * p_att * rz;
         Vector3::new(
             p_h[(0, 0)].max(0.0).sqrt(),
@@ -923,7 +923,7 @@ impl Estimator {
             pos_std_ned_m: diag_sqrt(POS),
             vel_std_ned_mps: diag_sqrt(VEL),
             att_std_rpy_rad: self.att_std_rpy(&q_nb),
-            cov_att_vel_pos: p.fixed_view::<9, 9>(0, 0).into_owned(),
+            cov_att_vel_pos: nav_block(p),
             reset_counter: self.reset_counter,
         }
     }

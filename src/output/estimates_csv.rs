@@ -10,82 +10,238 @@ use crate::estimator::Estimate;
 
 pub const HEADER: &str = "time_usec,state,lat_deg,lon_deg,alt_m,x_m,y_m,z_m,vn,ve,vd,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,gyro_bias_x,gyro_bias_y,gyro_bias_z,accel_bias_x,accel_bias_y,accel_bias_z,pos_std_n,pos_std_e,pos_std_d,vel_std_n,vel_std_e,vel_std_d,roll_std_deg,pitch_std_deg,yaw_std_deg,reset_counter";
 
+/// Bytes collected before one write to the underlying writer (rows are
+/// formatted straight into this buffer: no per-cell or per-row calls).
+const OUT_CAPACITY: usize = 256 * 1024;
+/// Room kept for one row: 34 cells of at most 21 characters and a comma
+/// (sign, 19 digits, point), and the state name.
+const MAX_ROW: usize = 1024;
+/// `10^d` for the decimals used; exact in f64 (the same values `powi` gives).
+const POW10_F64: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
+/// "00", "01", … "99": two digits per division.
+const DIGIT_PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
+
 /// Writes estimates as CSV rows.
 pub struct EstimatesCsv<W: Write> {
-    out: W,
+    /// `None` only after [`EstimatesCsv::finish`] took it.
+    out: Option<W>,
     rows: u64,
-    line: Vec<u8>,
+    buf: Vec<u8>,
+    len: usize,
 }
 
-/// Append `v` with exactly `decimals` digits after the point (round half
-/// away from zero on the scaled value; no `-0`). Much faster than `{:.N}`,
-/// and just as deterministic. Non-finite values (never produced by the
-/// estimator) are written as `nan`.
+/// A cursor formatting cells into a byte slice with room for a whole row.
+struct Cells<'a> {
+    b: &'a mut [u8],
+    pos: usize,
+}
+
+impl Cells<'_> {
+    #[inline(always)]
+    fn byte(&mut self, c: u8) {
+        self.b[self.pos] = c;
+        self.pos += 1;
+    }
+
+    #[inline(always)]
+    fn bytes(&mut self, s: &[u8]) {
+        self.b[self.pos..self.pos + s.len()].copy_from_slice(s);
+        self.pos += s.len();
+    }
+
+    /// `n` in decimal with at least `point + 1` digits and a decimal point
+    /// before the last `point` of them (none when `point` is 0).
+    fn digits(&mut self, mut n: u64, point: usize) {
+        let nd = (n.checked_ilog10().unwrap_or(0) as usize + 1).max(point + 1);
+        let total = nd + usize::from(point > 0);
+        let out = &mut self.b[self.pos..self.pos + total];
+        let mut i = total;
+        let mut frac = point;
+        // Digits after the point, then the point.
+        while frac >= 2 {
+            let r = (n % 100) as usize * 2;
+            n /= 100;
+            out[i - 2..i].copy_from_slice(&DIGIT_PAIRS[r..r + 2]);
+            i -= 2;
+            frac -= 2;
+        }
+        if frac == 1 {
+            i -= 1;
+            out[i] = b'0' + (n % 10) as u8;
+            n /= 10;
+        }
+        if point > 0 {
+            i -= 1;
+            out[i] = b'.';
+        }
+        while i >= 2 {
+            let r = (n % 100) as usize * 2;
+            n /= 100;
+            out[i - 2..i].copy_from_slice(&DIGIT_PAIRS[r..r + 2]);
+            i -= 2;
+        }
+        if i == 1 {
+            out[0] = b'0' + (n % 10) as u8;
+        }
+        self.pos += total;
+    }
+
+    /// `v` with exactly `D` (≤ 9) digits after the point: round half away
+    /// from zero on the scaled value; no `-0`; `nan` for non-finite or
+    /// out-of-range values (never produced by the estimator).
+    #[inline(always)]
+    fn fixed<const D: usize>(&mut self, v: f64) {
+        let x = v * POW10_F64[D];
+        // |x| ≥ 2^53 is an integer, so testing before rounding is the same
+        // as after.
+        if !x.is_finite() || x.abs() >= 9.0e18 {
+            self.bytes(b"nan");
+            return;
+        }
+        let n = round_half_away(x);
+        // The sign written unconditionally, kept only when negative (no
+        // branch to mispredict on values that hover around zero).
+        self.b[self.pos] = b'-';
+        self.pos += usize::from(n < 0);
+        let n = n.unsigned_abs();
+        // The digits of n, most significant first (SWAR), leading zeros
+        // dropped down to D + 1 digits, then the integer digits, the point
+        // and the D decimals as fixed 8- or 16-byte stores, the cursor
+        // advanced by the digits kept (the row buffer has the room).
+        if D <= 7 && n < 100_000_000 {
+            let raw = digits8(n as u32);
+            let nd = (8 - (raw.trailing_zeros() / 8) as usize).max(D + 1);
+            let v = (raw + ASCII_ZEROS_8) >> (8 * (8 - nd));
+            let ni = nd - D;
+            self.put8(v, ni);
+            if D > 0 {
+                self.byte(b'.');
+                self.put8(v >> (8 * ni), D);
+            }
+        } else if n < 10_000_000_000_000_000 {
+            let raw = digits16(n);
+            let nd = (16 - (raw.trailing_zeros() / 8) as usize).max(D + 1);
+            let v = (raw + ASCII_ZEROS) >> (8 * (16 - nd));
+            let ni = nd - D;
+            self.put16(v, ni);
+            if D > 0 {
+                self.byte(b'.');
+                self.put16(v >> (8 * ni), D);
+            }
+        } else {
+            self.digits(n, D); // beyond 16 digits: never in practice
+        }
+    }
+
+    /// Store 8 bytes (little-endian `v`) at the cursor; advance by `keep`.
+    #[inline(always)]
+    fn put8(&mut self, v: u64, keep: usize) {
+        self.b[self.pos..self.pos + 8].copy_from_slice(&v.to_le_bytes());
+        self.pos += keep;
+    }
+
+    /// Store 16 bytes (little-endian `v`) at the cursor; advance by `keep`.
+    #[inline(always)]
+    fn put16(&mut self, v: u128, keep: usize) {
+        self.b[self.pos..self.pos + 16].copy_from_slice(&v.to_le_bytes());
+        self.pos += keep;
+    }
+
+    /// An unsigned integer (SWAR up to 16 digits, as [`Cells::fixed`]).
+    #[inline(always)]
+    fn uint(&mut self, n: u64) {
+        if n < 10_000_000_000_000_000 {
+            let raw = digits16(n);
+            let nd = (16 - (raw.trailing_zeros() / 8) as usize).max(1);
+            self.put16((raw + ASCII_ZEROS) >> (8 * (16 - nd)), nd);
+        } else {
+            self.digits(n, 0);
+        }
+    }
+
+    /// A fixed-point cell and its comma.
+    #[inline(always)]
+    fn cell<const D: usize>(&mut self, v: f64) {
+        self.fixed::<D>(v);
+        self.byte(b',');
+    }
+}
+
+/// b'0' in each of 16 (8) bytes.
+const ASCII_ZEROS: u128 = 0x3030_3030_3030_3030_3030_3030_3030_3030;
+const ASCII_ZEROS_8: u64 = 0x3030_3030_3030_3030;
+
+/// The 8 decimal digits of `v < 10^8` as byte values 0–9, most significant
+/// in the lowest byte (SWAR: split in 4-digit lanes of 32 bits, then 2-digit
+/// lanes of 16 bits, then digits; each split is a multiply by a reciprocal,
+/// `⌊x·5243/2^19⌋ = ⌊x/100⌋` for x < 10⁴ and `⌊x·103/2^10⌋ = ⌊x/10⌋` for
+/// x < 100, with no carry between lanes).
+#[inline(always)]
+fn digits8(v: u32) -> u64 {
+    let x = u64::from(v / 10_000) | (u64::from(v % 10_000) << 32);
+    let q = ((x * 5243) >> 19) & 0x0000_007F_0000_007F;
+    let z = q | ((x - q * 100) << 16);
+    let t = ((z * 103) >> 10) & 0x000F_000F_000F_000F;
+    t | ((z - t * 10) << 8)
+}
+
+/// The 16 decimal digits of `n < 10^16`, as [`digits8`] (zero-padded).
+#[inline(always)]
+fn digits16(n: u64) -> u128 {
+    let hi = (n / 100_000_000) as u32;
+    let lo = (n % 100_000_000) as u32;
+    u128::from(digits8(hi)) | (u128::from(digits8(lo)) << 64)
+}
+
+/// `x.round() as i64` for |x| < 9e18, without the library call `round` is
+/// on baseline x86-64 (no SSE4.1): truncate, then the fraction `x − trunc(x)`,
+/// exact in f64, decides (half away from zero, as `f64::round`).
+#[inline(always)]
+fn round_half_away(x: f64) -> i64 {
+    let t = x as i64;
+    let frac = x - t as f64;
+    // Branch-free: the fraction's side is as good as random in real data.
+    t + i64::from(frac >= 0.5) - i64::from(frac <= -0.5)
+}
+
+/// Append `v` with exactly `decimals` (≤ 9) digits after the point (round
+/// half away from zero on the scaled value; no `-0`). Much faster than
+/// `{:.N}`, and just as deterministic. Non-finite values (never produced by
+/// the estimator) are written as `nan`.
 pub fn push_fixed(buf: &mut Vec<u8>, v: f64, decimals: u32) {
-    let scale = 10f64.powi(decimals as i32);
-    let scaled = (v * scale).round();
-    if !scaled.is_finite() || scaled.abs() >= 9.0e18 {
-        buf.extend_from_slice(b"nan");
-        return;
-    }
-    let mut n = scaled as i64;
-    if n < 0 {
-        buf.push(b'-');
-        n = -n;
-    }
-    let pow = 10i64.pow(decimals);
-    let int = n / pow;
-    let frac = n % pow;
-    let mut tmp = itoa_buf(int as u64);
-    buf.extend_from_slice(tmp.as_bytes());
-    if decimals > 0 {
-        buf.push(b'.');
-        tmp = itoa_buf(frac as u64);
-        for _ in tmp.len()..decimals as usize {
-            buf.push(b'0');
-        }
-        buf.extend_from_slice(tmp.as_bytes());
-    }
-}
-
-/// Decimal digits of `n` in a stack buffer.
-fn itoa_buf(mut n: u64) -> DigitBuf {
-    let mut d = DigitBuf {
-        b: [0; 20],
-        start: 20,
+    let mut tmp = [0u8; 64];
+    let mut c = Cells {
+        b: &mut tmp,
+        pos: 0,
     };
-    loop {
-        d.start -= 1;
-        d.b[d.start] = b'0' + (n % 10) as u8;
-        n /= 10;
-        if n == 0 {
-            break;
-        }
+    match decimals {
+        0 => c.fixed::<0>(v),
+        1 => c.fixed::<1>(v),
+        2 => c.fixed::<2>(v),
+        3 => c.fixed::<3>(v),
+        4 => c.fixed::<4>(v),
+        5 => c.fixed::<5>(v),
+        6 => c.fixed::<6>(v),
+        7 => c.fixed::<7>(v),
+        8 => c.fixed::<8>(v),
+        _ => c.fixed::<9>(v),
     }
-    d
-}
-
-struct DigitBuf {
-    b: [u8; 20],
-    start: usize,
-}
-
-impl DigitBuf {
-    fn as_bytes(&self) -> &[u8] {
-        &self.b[self.start..]
-    }
-    fn len(&self) -> usize {
-        20 - self.start
-    }
+    let n = c.pos;
+    buf.extend_from_slice(&tmp[..n]);
 }
 
 impl<W: Write> EstimatesCsv<W> {
     pub fn new(mut out: W) -> io::Result<EstimatesCsv<W>> {
         writeln!(out, "{HEADER}")?;
         Ok(EstimatesCsv {
-            out,
+            out: Some(out),
             rows: 0,
-            line: Vec::with_capacity(512),
+            buf: vec![0; OUT_CAPACITY + MAX_ROW],
+            len: 0,
         })
     }
 
@@ -94,80 +250,103 @@ impl<W: Write> EstimatesCsv<W> {
     }
 
     pub fn write(&mut self, e: &Estimate) -> io::Result<()> {
-        let b = &mut self.line;
-        b.clear();
-        let f = |b: &mut Vec<u8>, v: f64, d: u32| {
-            push_fixed(b, v, d);
-            b.push(b',');
+        let mut b = Cells {
+            b: &mut self.buf[self.len..self.len + MAX_ROW],
+            pos: 0,
         };
-        b.extend_from_slice(itoa_buf(e.time_us).as_bytes());
-        b.push(b',');
-        b.extend_from_slice(e.mode.name().as_bytes());
-        b.push(b',');
+        b.uint(e.time_us);
+        b.byte(b',');
+        b.bytes(e.mode.name().as_bytes());
+        b.byte(b',');
         match e.lat_lon_alt() {
             Some((lat, lon, alt)) => {
-                f(b, lat, 9);
-                f(b, lon, 9);
-                f(b, alt, 4);
+                b.cell::<9>(lat);
+                b.cell::<9>(lon);
+                b.cell::<4>(alt);
             }
-            None => b.extend_from_slice(b",,,"),
+            None => b.bytes(b",,,"),
         }
         match e.pos_ned_m {
             Some(p) => {
                 for k in 0..3 {
-                    f(b, p[k], 4);
+                    b.cell::<4>(p[k]);
                 }
             }
-            None => b.extend_from_slice(b",,,"),
+            None => b.bytes(b",,,"),
         }
         for k in 0..3 {
-            f(b, e.vel_ned_mps[k], 4);
+            b.cell::<4>(e.vel_ned_mps[k]);
         }
         // Keep qw ≥ 0 (q and −q are the same attitude) for readable output.
         let q = e.q_nb.quaternion();
         let s = if q.w < 0.0 { -1.0 } else { 1.0 };
         for c in [q.w, q.i, q.j, q.k] {
-            f(b, s * c, 7);
+            b.cell::<7>(s * c);
         }
         let (r, p, y) = e.euler_rad();
         for a in [r, p, y] {
-            f(b, a.to_degrees(), 4);
+            b.cell::<4>(a.to_degrees());
         }
         for k in 0..3 {
-            f(b, e.gyro_bias_radps[k], 7);
+            b.cell::<7>(e.gyro_bias_radps[k]);
         }
         for k in 0..3 {
-            f(b, e.accel_bias_mps2[k], 5);
+            b.cell::<5>(e.accel_bias_mps2[k]);
         }
         if e.pos_ned_m.is_some() {
             for k in 0..3 {
-                f(b, e.pos_std_ned_m[k], 4);
+                b.cell::<4>(e.pos_std_ned_m[k]);
             }
         } else {
-            b.extend_from_slice(b",,,");
+            b.bytes(b",,,");
         }
         for k in 0..3 {
-            f(b, e.vel_std_ned_mps[k], 4);
+            b.cell::<4>(e.vel_std_ned_mps[k]);
         }
         for k in 0..3 {
-            f(b, e.att_std_rpy_rad[k].to_degrees(), 4);
+            b.cell::<4>(e.att_std_rpy_rad[k].to_degrees());
         }
-        b.extend_from_slice(itoa_buf(e.reset_counter as u64).as_bytes());
-        b.push(b'\n');
-        self.out.write_all(b)?;
+        b.uint(u64::from(e.reset_counter));
+        b.byte(b'\n');
+        self.len += b.pos;
         self.rows += 1;
+        if self.len >= OUT_CAPACITY {
+            self.flush_buf()?;
+        }
+        Ok(())
+    }
+
+    fn flush_buf(&mut self) -> io::Result<()> {
+        if self.len > 0
+            && let Some(out) = self.out.as_mut()
+        {
+            // Cleared first: on an error the rows are not written twice.
+            let n = std::mem::take(&mut self.len);
+            out.write_all(&self.buf[..n])?;
+        }
         Ok(())
     }
 
     pub fn finish(mut self) -> io::Result<W> {
-        self.out.flush()?;
-        Ok(self.out)
+        self.flush_buf()?;
+        let mut out = self.out.take().expect("taken only here");
+        out.flush()?;
+        Ok(out)
+    }
+}
+
+impl<W: Write> Drop for EstimatesCsv<W> {
+    /// Rows still buffered reach the writer even on an early return (the
+    /// error, if any, surfaces on the writer's own flush or not at all, as
+    /// with `BufWriter`).
+    fn drop(&mut self) {
+        let _ = self.flush_buf();
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::push_fixed;
+    use super::*;
 
     fn fx(v: f64, d: u32) -> String {
         let mut b = Vec::new();
@@ -185,5 +364,126 @@ mod tests {
         assert_eq!(fx(0.0, 0), "0");
         assert_eq!(fx(123456.789, 2), "123456.79");
         assert_eq!(fx(f64::NAN, 3), "nan");
+    }
+
+    /// The formatter this one replaced (`{}` on the integer and fraction
+    /// parts), kept as the reference: the output must be byte-identical.
+    fn reference(v: f64, decimals: u32) -> String {
+        let scaled = (v * 10f64.powi(decimals as i32)).round();
+        if !scaled.is_finite() || scaled.abs() >= 9.0e18 {
+            return "nan".into();
+        }
+        let mut n = scaled as i64;
+        let sign = if n < 0 { "-" } else { "" };
+        n = n.abs();
+        let pow = 10i64.pow(decimals);
+        if decimals == 0 {
+            format!("{sign}{n}")
+        } else {
+            format!("{sign}{}.{:0w$}", n / pow, n % pow, w = decimals as usize)
+        }
+    }
+
+    #[test]
+    fn fixed_formatting_equals_the_reference_on_random_values() {
+        let mut s: u64 = 0x2545_F491_4F6C_DD1D;
+        for i in 0..200_000u32 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let mantissa = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let exp = (i % 23) as i32 - 12;
+            let v = mantissa * 10f64.powi(exp);
+            let d = i % 10;
+            assert_eq!(fx(v, d), reference(v, d), "{v:e} with {d} decimals");
+        }
+        for v in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            9.999_999_999,
+            1e17,
+            -8.9e17,
+            9.2e18,
+            f64::INFINITY,
+        ] {
+            for d in 0..10 {
+                assert_eq!(fx(v, d), reference(v, d), "{v:e} with {d} decimals");
+            }
+        }
+    }
+
+    #[test]
+    fn integers_are_plain_decimal() {
+        for n in [
+            0u64,
+            7,
+            10,
+            99,
+            1_000,
+            123_456_789_012,
+            9_999_999_999_999_999,
+            u64::MAX,
+        ] {
+            let mut tmp = [0u8; 64];
+            let mut c = Cells {
+                b: &mut tmp,
+                pos: 0,
+            };
+            c.uint(n);
+            let len = c.pos;
+            assert_eq!(std::str::from_utf8(&tmp[..len]).unwrap(), n.to_string());
+        }
+    }
+
+    #[test]
+    fn rows_reach_the_writer_across_buffer_flushes_and_on_drop() {
+        use crate::estimator::{Estimate, NavMode};
+        use nalgebra::{SMatrix, UnitQuaternion, Vector3};
+        let e = Estimate {
+            time_us: 123_456_789,
+            mode: NavMode::Navigating,
+            q_nb: UnitQuaternion::from_euler_angles(0.1, -0.2, 2.5),
+            vel_ned_mps: Vector3::new(1.25, -0.5, 0.01),
+            pos_ned_m: None,
+            pos_rel_start_ned_m: Vector3::zeros(),
+            frame: None,
+            gyro_bias_radps: Vector3::new(1e-3, -2e-3, 3e-4),
+            accel_bias_mps2: Vector3::new(0.01, 0.02, -0.03),
+            angular_rate_body_radps: Vector3::zeros(),
+            gyro_bias_std_radps: Vector3::zeros(),
+            pos_std_ned_m: Vector3::new(1.0, 1.0, 2.0),
+            vel_std_ned_mps: Vector3::new(0.1, 0.1, 0.2),
+            att_std_rpy_rad: Vector3::new(0.01, 0.01, 0.05),
+            cov_att_vel_pos: SMatrix::zeros(),
+            reset_counter: 3,
+        };
+        let want = "123456789,navigating,,,,,,,1.2500,-0.5000,0.0100,";
+        let rows = 5000; // ~150 bytes each: several buffer flushes
+        let mut w = EstimatesCsv::new(Vec::new()).unwrap();
+        for _ in 0..rows {
+            w.write(&e).unwrap();
+        }
+        let out = String::from_utf8(w.finish().unwrap()).unwrap();
+        let lines: Vec<&str> = out.lines().collect();
+        assert_eq!(lines.len(), rows + 1);
+        assert_eq!(lines[0], HEADER);
+        assert!(lines[1].starts_with(want), "{}", lines[1]);
+        assert!(
+            lines[1].ends_with(",,,0.1000,0.1000,0.2000,0.5730,0.5730,2.8648,3"),
+            "{}",
+            lines[1]
+        );
+        assert!(lines.iter().skip(1).all(|l| *l == lines[1]));
+        assert_eq!(lines[1].split(',').count(), HEADER.split(',').count());
+
+        // Dropped without finish (an early return): the buffered rows still arrive.
+        let mut sink = Vec::new();
+        {
+            let mut w = EstimatesCsv::new(&mut sink).unwrap();
+            w.write(&e).unwrap();
+        }
+        assert_eq!(String::from_utf8(sink).unwrap().lines().count(), 2);
     }
 }
