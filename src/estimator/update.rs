@@ -262,23 +262,6 @@ fn joseph_upper_mirrored<const M: usize>(
     }
 }
 
-/// `P ← (P + Pᵀ)/2`, then raise any variance below its floor (and keep the
-/// correlations bounded by |ρ| ≤ 1 for the raised states).
-pub fn symmetrize_and_floor(p: &mut Cov, floors: &[f64; N]) {
-    for i in 0..N {
-        for j in (i + 1)..N {
-            let v = 0.5 * (p[(i, j)] + p[(j, i)]);
-            p[(i, j)] = v;
-            p[(j, i)] = v;
-        }
-    }
-    for (i, floor) in floors.iter().enumerate() {
-        if p[(i, i)] < *floor {
-            p[(i, i)] = *floor;
-        }
-    }
-}
-
 /// Complementary error function (W. J. Cody's rational approximation via
 /// Numerical Recipes' `erfcc`, fractional error < 1.2e-7 everywhere).
 pub fn erfc(x: f64) -> f64 {
