@@ -395,8 +395,10 @@ impl Autopilot {
                 let stamp = match self.flavour {
                     // PX4 stamps the fix when its driver receives it (boot clock).
                     Flavour::Px4 => boot_us,
-                    // ArduPilot reports the fix's own GPS time, as UNIX µs.
-                    Flavour::ArduPilot => self.unix_us_at(fix.t_valid_s),
+                    // ArduPilot sends AP_GPS::time_epoch_usec(): the fix's GPS
+                    // epoch extrapolated to now, as UNIX µs. The receiver's
+                    // latency sits before the stamp, as with PX4.
+                    Flavour::ArduPilot => self.unix_us_at(t),
                 };
                 let m = common::gps_raw_int(stamp, &fix);
                 self.send(&m, t, out);
@@ -913,8 +915,9 @@ mod tests {
         assert!((mean(&mag_in) - mean(&mag_out) - 0.5).abs() < 0.01);
     }
 
-    /// ArduPilot stamps GPS with UNIX time; SYSTEM_TIME maps it onto the boot
-    /// clock, landing `latency_ms` before the message's arrival.
+    /// ArduPilot stamps GPS with UNIX time, extrapolated to the send time;
+    /// SYSTEM_TIME maps it onto the boot clock at the message's arrival,
+    /// `latency_ms` after the fix's time of validity.
     #[test]
     fn ardupilot_gps_time_maps_through_system_time() {
         let sc = Scenario::load("survey").unwrap();
@@ -931,9 +934,9 @@ mod tests {
                 MavMessage::RAW_IMU(r) => last_imu_boot_us = r.time_usec,
                 MavMessage::GPS_RAW_INT(g) => {
                     if let Some(off) = unix_minus_boot {
-                        let valid_boot = g.time_usec as i64 - off;
-                        let lag_ms = (last_imu_boot_us as i64 - valid_boot) as f64 / 1000.0;
-                        assert!((lag_ms - sc.gps.latency_ms).abs() <= 1.0, "{lag_ms}");
+                        let stamp_boot = g.time_usec as i64 - off;
+                        let lag_ms = (last_imu_boot_us as i64 - stamp_boot) as f64 / 1000.0;
+                        assert!(lag_ms.abs() <= 1.0, "{lag_ms}");
                         checked += 1;
                     }
                 }
