@@ -52,7 +52,7 @@ use self::core::Core;
 use self::earth::{Geodetic, LocalFrame};
 use self::magfield::{EarthField, parse_date, wmm_field};
 use self::predict::{Discretization, ProcessNoise};
-use self::rest::{RestDetector, RestThresholds};
+use self::rest::{RestDetector, RestThresholds, WindowStats};
 use self::state::{
     ATT, BA, BBARO, BG, CORE, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask,
     VEL, nav_block, yaw_cos_sin,
@@ -334,9 +334,13 @@ impl Estimator {
         }
         self.last_imu = Some(*s);
         self.rest.push(s.time_us, s.gyro_radps, s.accel_mps2);
-        let at_rest = self.rest.at_rest(self.core.gravity_mps2())
-            && !self.gps_says_moving(s.time_us)
-            && !self.attitude_says_moving();
+        // The window statistics, once per sample, for every rest decision.
+        let stats = self.rest.stats();
+        let at_rest = stats.is_some_and(|st| {
+            self.rest.is_rest(&st, self.core.gravity_mps2())
+                && !self.gps_says_moving(s.time_us)
+                && !self.attitude_says_moving(&st)
+        });
 
         if self.mode == NavMode::Waiting {
             self.try_initialize(s, at_rest);
@@ -353,7 +357,9 @@ impl Estimator {
         }
         self.core.time_us = s.time_us;
 
-        self.quiet_updates(s.time_us, at_rest);
+        if let Some(st) = &stats {
+            self.quiet_updates(s.time_us, at_rest, st);
+        }
         self.update_mode(s.time_us, at_rest);
         self.guard_finite();
         if self.mode == NavMode::Waiting {
@@ -383,13 +389,10 @@ impl Estimator {
     /// for the whole turn-on gyro bias (1 °/s) and only sees |f|, so a slow
     /// pitch-up or a 2 m/s² take-off roll would otherwise pass as rest, and
     /// the zero-rate update would corrupt the gyro bias with the rotation.
-    fn attitude_says_moving(&self) -> bool {
+    fn attitude_says_moving(&self, st: &WindowStats) -> bool {
         if self.mode == NavMode::Waiting {
             return false;
         }
-        let Some(st) = self.rest.stats() else {
-            return false;
-        };
         let z = &self.opts.zupt;
         let rate = st.mean_gyro - self.core.x.gyro_bias_radps;
         let f_n = self.core.x.q_nb * (st.mean_accel - self.core.x.accel_bias_mps2);
@@ -397,10 +400,7 @@ impl Estimator {
     }
 
     /// Zero-velocity / zero-rate / tilt updates when the IMU says quiet.
-    fn quiet_updates(&mut self, time_us: u64, at_rest: bool) {
-        let Some(stats) = self.rest.stats() else {
-            return;
-        };
+    fn quiet_updates(&mut self, time_us: u64, at_rest: bool, stats: &WindowStats) {
         if at_rest {
             self.zupt.on_rest(&mut self.core, time_us, &stats.mean_gyro);
             self.tilt

@@ -164,7 +164,11 @@ impl RestDetector {
 
     /// At rest over a (nearly) full window, given the local gravity magnitude.
     pub fn at_rest(&self, gravity_mps2: f64) -> bool {
-        let Some(s) = self.stats() else { return false };
+        self.stats().is_some_and(|s| self.is_rest(&s, gravity_mps2))
+    }
+
+    /// The rest test on window statistics already computed (`stats`).
+    pub fn is_rest(&self, s: &WindowStats, gravity_mps2: f64) -> bool {
         s.span_s >= 0.8 * self.th.window_s
             && s.mean_gyro.norm() < self.th.gyro_max_radps
             && s.gyro_std < self.th.gyro_std_max_radps
