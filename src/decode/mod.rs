@@ -261,6 +261,23 @@ impl Decoder {
                 )
             };
         }
+        // GPS_RAW_INT and GPS2_RAW carry the fix in the same fields.
+        macro_rules! raw_gps {
+            ($m:expr) => {
+                gps::RawGps {
+                    lat_e7: $m.lat,
+                    lon_e7: $m.lon,
+                    alt_mm: $m.alt,
+                    vel_cms: $m.vel,
+                    cog_cdeg: $m.cog,
+                    fix_type: $m.fix_type as u8,
+                    satellites: $m.satellites_visible,
+                    h_acc_mm: $m.h_acc,
+                    v_acc_mm: $m.v_acc,
+                    vel_acc_mmps: $m.vel_acc,
+                }
+            };
+        }
         match msg {
             MavMessage::SYSTEM_TIME(m) => {
                 self.clock.system_time(m.time_unix_usec, m.time_boot_ms, a);
@@ -323,36 +340,8 @@ impl Decoder {
                 origin,
                 out,
             ),
-            MavMessage::GPS_RAW_INT(m) => {
-                let g = gps::RawGps {
-                    lat_e7: m.lat,
-                    lon_e7: m.lon,
-                    alt_mm: m.alt,
-                    vel_cms: m.vel,
-                    cog_cdeg: m.cog,
-                    fix_type: m.fix_type as u8,
-                    satellites: m.satellites_visible,
-                    h_acc_mm: m.h_acc,
-                    v_acc_mm: m.v_acc,
-                    vel_acc_mmps: m.vel_acc,
-                };
-                self.gps(0, m.time_usec, &g, name, origin, out)
-            }
-            MavMessage::GPS2_RAW(m) => {
-                let g = gps::RawGps {
-                    lat_e7: m.lat,
-                    lon_e7: m.lon,
-                    alt_mm: m.alt,
-                    vel_cms: m.vel,
-                    cog_cdeg: m.cog,
-                    fix_type: m.fix_type as u8,
-                    satellites: m.satellites_visible,
-                    h_acc_mm: m.h_acc,
-                    v_acc_mm: m.v_acc,
-                    vel_acc_mmps: m.vel_acc,
-                };
-                self.gps(1, m.time_usec, &g, name, origin, out)
-            }
+            MavMessage::GPS_RAW_INT(m) => self.gps(0, m.time_usec, &raw_gps!(m), name, origin, out),
+            MavMessage::GPS2_RAW(m) => self.gps(1, m.time_usec, &raw_gps!(m), name, origin, out),
             MavMessage::ATTITUDE(m) => {
                 self.clock.saw_boot_time(m.time_boot_ms as u64 * 1000, a);
                 if self.att_lock.admit(AttFamily::Euler) {

@@ -75,40 +75,35 @@ pub fn ekf_status_report_payload(flags: u16, ratios: [f32; 5]) -> [u8; 26] {
 /// IMU temperature reported, c°C.
 const TEMP_CDEG: i16 = 4500;
 
+/// SCALED_IMU and SCALED_IMU2 are two types with the same fields.
+macro_rules! scaled_imu_msg {
+    ($variant:ident, $data:ident, $boot_us:expr, $f:expr) => {
+        MavMessage::$variant($data {
+            time_boot_ms: ($boot_us / 1000) as u32,
+            xacc: $f[0],
+            yacc: $f[1],
+            zacc: $f[2],
+            xgyro: $f[3],
+            ygyro: $f[4],
+            zgyro: $f[5],
+            xmag: $f[6],
+            ymag: $f[7],
+            zmag: $f[8],
+            temperature: TEMP_CDEG,
+        })
+    };
+}
+
 /// SCALED_IMU (first IMU).
 pub fn scaled_imu(boot_us: u64, imu: &ImuReading, mag_gauss: &Vector3<f64>) -> MavMessage {
     let f = scaled_fields(imu, mag_gauss);
-    MavMessage::SCALED_IMU(SCALED_IMU_DATA {
-        time_boot_ms: (boot_us / 1000) as u32,
-        xacc: f[0],
-        yacc: f[1],
-        zacc: f[2],
-        xgyro: f[3],
-        ygyro: f[4],
-        zgyro: f[5],
-        xmag: f[6],
-        ymag: f[7],
-        zmag: f[8],
-        temperature: TEMP_CDEG,
-    })
+    scaled_imu_msg!(SCALED_IMU, SCALED_IMU_DATA, boot_us, f)
 }
 
 /// SCALED_IMU2 (second IMU).
 pub fn scaled_imu2(boot_us: u64, imu: &ImuReading, mag_gauss: &Vector3<f64>) -> MavMessage {
     let f = scaled_fields(imu, mag_gauss);
-    MavMessage::SCALED_IMU2(SCALED_IMU2_DATA {
-        time_boot_ms: (boot_us / 1000) as u32,
-        xacc: f[0],
-        yacc: f[1],
-        zacc: f[2],
-        xgyro: f[3],
-        ygyro: f[4],
-        zgyro: f[5],
-        xmag: f[6],
-        ymag: f[7],
-        zmag: f[8],
-        temperature: TEMP_CDEG,
-    })
+    scaled_imu_msg!(SCALED_IMU2, SCALED_IMU2_DATA, boot_us, f)
 }
 
 /// RAW_IMU (first IMU; ArduPilot fills it with the same scaled units).
