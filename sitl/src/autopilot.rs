@@ -400,7 +400,7 @@ impl Autopilot {
                     // latency sits before the stamp, as with PX4.
                     Flavour::ArduPilot => self.unix_us_at(t),
                 };
-                let m = common::gps_raw_int(stamp, &fix);
+                let m = common::gps_raw_int(stamp, &fix, self.sc.gps.speed_3d);
                 self.send(&m, t, out);
             }
             self.send_periodic(t, boot_us, imu_tol, &onboard, out);

@@ -313,6 +313,11 @@ pub struct GpsConfig {
     pub latency_ms: f64,
     /// Satellites reported.
     pub satellites: u8,
+    /// Send the 3-D speed |v_NED| in GPS_RAW_INT `vel` (and the course even
+    /// when nearly still), as PX4 does with a DroneCAN GNSS: its uavcan
+    /// driver sets `vel_m_s = sqrt(vn² + ve² + vd²)` and the MAVLink stream
+    /// sends `vel_m_s` unchanged. MAVLink itself says ground speed.
+    pub speed_3d: bool,
 }
 
 impl Default for GpsConfig {
@@ -327,6 +332,7 @@ impl Default for GpsConfig {
             vel_noise_mps: 0.08,
             latency_ms: 60.0,
             satellites: 14,
+            speed_3d: false,
         }
     }
 }

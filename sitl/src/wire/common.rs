@@ -61,9 +61,16 @@ pub fn scaled_pressure(boot_us: u64, b: &BaroReading) -> MavMessage {
 
 /// GPS_RAW_INT with the given `time_usec` (boot or UNIX, per flavour):
 /// degE7, mm MSL, cm/s ground speed, cdeg course, mm and mm/s accuracies.
-pub fn gps_raw_int(time_usec: u64, f: &GpsFix) -> MavMessage {
+/// `speed_3d`: `vel` carries |v_NED| and `cog` is always set, as PX4 sends
+/// them with a DroneCAN GNSS (see `GpsConfig::speed_3d`).
+pub fn gps_raw_int(time_usec: u64, f: &GpsFix, speed_3d: bool) -> MavMessage {
     let ground = f.vel_ned_mps.xy().norm();
-    let cog = if ground > 0.2 {
+    let speed = if speed_3d {
+        f.vel_ned_mps.norm()
+    } else {
+        ground
+    };
+    let cog = if ground > 0.2 || speed_3d {
         (f.vel_ned_mps
             .y
             .atan2(f.vel_ned_mps.x)
@@ -92,7 +99,7 @@ pub fn gps_raw_int(time_usec: u64, f: &GpsFix) -> MavMessage {
         eph: if f.has_fix { 80 } else { u16::MAX },
         epv: if f.has_fix { 120 } else { u16::MAX },
         vel: if f.has_fix {
-            (ground * 100.0).round().min(65534.0) as u16
+            (speed * 100.0).round().min(65534.0) as u16
         } else {
             u16::MAX
         },
@@ -285,7 +292,7 @@ mod tests {
             vel_acc_mps: 0.08,
             satellites: 14,
         };
-        let MavMessage::GPS_RAW_INT(g) = round_trip(&gps_raw_int(123_456, &fix)) else {
+        let MavMessage::GPS_RAW_INT(g) = round_trip(&gps_raw_int(123_456, &fix, false)) else {
             panic!()
         };
         assert_eq!(g.time_usec, 123_456);
@@ -295,12 +302,17 @@ mod tests {
         assert_eq!(g.vel, 300);
         assert_eq!(g.cog, 9000, "due east");
         assert_eq!((g.h_acc, g.v_acc, g.vel_acc), (800, 1200, 80));
+        // PX4 with a DroneCAN GNSS: |(0, 3, −0.5)| = 3.041 m/s.
+        let MavMessage::GPS_RAW_INT(g) = round_trip(&gps_raw_int(123_456, &fix, true)) else {
+            panic!()
+        };
+        assert_eq!((g.vel, g.cog), (304, 9000));
         assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_3D_FIX);
         let lost = GpsFix {
             has_fix: false,
             ..fix
         };
-        let MavMessage::GPS_RAW_INT(g) = round_trip(&gps_raw_int(1, &lost)) else {
+        let MavMessage::GPS_RAW_INT(g) = round_trip(&gps_raw_int(1, &lost, false)) else {
             panic!()
         };
         assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_NO_FIX);
