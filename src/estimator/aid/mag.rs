@@ -122,6 +122,27 @@ pub fn heading_bias_sensitivity(m_b: &Vector3<f64>, roll: f64, pitch: f64) -> Ve
     (Vector3::new(-l.y, l.x, 0.0).transpose() * r_rp / h2).transpose()
 }
 
+/// Heading σ a disturbed field deserves, rad. A disturbance `d` added to the
+/// earth field turns its horizontal part by up to `asin(|d| / H)`, but only
+/// the yaw-free part of `d` can be seen. A wrong overall scale (an
+/// uncalibrated gain: erle reads 18 % weak) changes the norm but neither the
+/// inclination nor the heading, so the norm is no evidence; what a scale
+/// cannot explain is the inclination change Δi, a disturbance of at least
+/// `|m| sin Δi` across the field in the vertical plane. One of that size
+/// across it horizontally turns the heading by `|m| sin Δi / H`, i.e.
+/// `σ_ψ = sin Δi / cos I`, taken as 1σ. Near motors in flight (PX4
+/// cubeorange log: 67° against the model's 58.5°) that is ≈ 16°, and the
+/// heading then comes from the gyros rather than from the disturbed field.
+pub fn disturbed_heading_sigma_rad(m_n_measured: &Vector3<f64>, model: &EarthField) -> f64 {
+    let norm = m_n_measured.norm();
+    let cos_i = model.inclination_rad.cos();
+    if norm <= 0.0 || cos_i <= 1e-6 {
+        return std::f64::consts::PI;
+    }
+    let incl = (m_n_measured.z / norm).asin();
+    ((incl - model.inclination_rad).abs().sin() / cos_i).min(std::f64::consts::PI)
+}
+
 /// Is the measured field consistent with the model (norm and inclination)?
 pub fn field_consistent(m_n_measured: &Vector3<f64>, model: &EarthField, o: &MagOptions) -> bool {
     let norm = m_n_measured.norm();
@@ -231,7 +252,10 @@ impl MagAid {
             let m = mag_3d_measurement(m_b, &x, self.opts.noise_gauss);
             core.fuse(&m, &self.gate, &[], &mut self.status_3d, time_us)
         } else {
-            let sigma = self.opts.heading_noise_deg.to_radians();
+            let mut sigma = self.opts.heading_noise_deg.to_radians();
+            if let Some(model) = &self.model {
+                sigma = sigma.max(disturbed_heading_sigma_rad(&m_n_measured, model));
+            }
             let m = mag_heading_measurement(m_b, &x, self.declination_rad(), sigma);
             core.fuse(
                 &m,
@@ -272,6 +296,25 @@ mod tests {
         check(&x, f, &m.h, 1e-5);
         // A pure yaw error moves the disagreement one for one.
         assert!((m.h[(0, ATT + 2)] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn disturbed_heading_sigma_ignores_scale_and_yaw_but_not_inclination() {
+        let incl = 60f64.to_radians();
+        let m_n = Vector3::new(0.25 * incl.cos(), 0.0, 0.25 * incl.sin()) * 2.0;
+        let model = EarthField {
+            ned_gauss: m_n,
+            declination_rad: 0.0,
+            inclination_rad: incl,
+        };
+        // The model turned in yaw and scaled by 0.8: nothing to see.
+        let turned = nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 0.7) * m_n * 0.8;
+        assert!(disturbed_heading_sigma_rad(&turned, &model) < 1e-9);
+        // Inclination 5° steeper: σ = sin 5° / cos 60°.
+        let i2 = 65f64.to_radians();
+        let steeper = Vector3::new(i2.cos(), 0.0, i2.sin()) * 0.4;
+        let want = 5f64.to_radians().sin() / incl.cos();
+        assert!((disturbed_heading_sigma_rad(&steeper, &model) - want).abs() < 1e-12);
     }
 
     #[test]
