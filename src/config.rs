@@ -293,6 +293,7 @@ impl Config {
         v.float("gps.gate_sigma", g.gate_sigma, 1.0, 100.0)?;
         v.float("gps.reset_after_s", g.reset_after_s, 0.1, 600.0)?;
         v.float("gps.timeout_s", g.timeout_s, 0.1, 60.0)?;
+        v.one_of("gps.speed", &g.speed, &["auto", "horizontal", "3d"])?;
 
         let b = &self.baro;
         v.float("baro.noise_m", b.noise_m, 0.001, 100.0)?;

@@ -28,6 +28,8 @@ pub struct ReplayReport {
     /// Every aiding source's status at the end (see `AidStatus`).
     pub aid: [crate::estimator::update::AidStatus; 8],
     pub gps_resets: u64,
+    /// What GPS_RAW_INT `vel` was read as (ground or 3-D speed), and how.
+    pub gps_speed: String,
     pub unobservable: Vec<&'static str>,
     pub compare: Option<Comparison>,
 }
@@ -136,6 +138,7 @@ pub fn run_replay(
         aid_lines,
         aid: est.aid_status(),
         gps_resets: est.gps_resets(),
+        gps_speed: est.gps_speed_meaning(),
         unobservable: est.unobservable_states().to_vec(),
         compare: compare.then(|| compare_with_autopilot(&ours, &refs)),
     })
@@ -232,6 +235,7 @@ impl fmt::Display for ReplayReport {
         for l in &self.aid_lines {
             writeln!(f, "  {l}")?;
         }
+        writeln!(f, "  GPS_RAW_INT vel    {}", self.gps_speed)?;
         if let Some(c) = &self.compare {
             writeln!(
                 f,

@@ -202,3 +202,41 @@ fn reanchoring_keeps_the_estimate_continuous_and_accurate() {
         "reset counter moved {counter_moves} times"
     );
 }
+
+#[test]
+fn a_3d_gps_speed_is_detected_and_read_as_such() {
+    // PX4 with a DroneCAN GNSS sends |v_NED| in GPS_RAW_INT `vel`. Read as
+    // ground speed (MAVLink's definition), the survey's vertical take-off
+    // becomes a horizontal velocity along a noise-driven course. The default
+    // "auto" must tell it from the climbs and meet the targets; forcing the
+    // MAVLink reading must be measurably worse (so the test can fail).
+    let dir = tempfile::tempdir().unwrap();
+    let tlog = dir.path().join("f.tlog");
+    let truth = dir.path().join("truth.csv");
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.gps.speed_3d = true;
+    record(&sc, Flavour::Px4, &tlog, &truth).unwrap();
+    let score = |speed: &str, name: &str| {
+        let mut cfg = Config::embedded_default();
+        cfg.gps.speed = speed.to_string();
+        let est = dir.path().join(name);
+        let rep = run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
+        let r = score_csv_with(&est, &truth, &ScoreOptions::default()).unwrap();
+        println!("gps.speed = {speed} ({}):\n{r}", rep.gps_speed);
+        (r, rep.gps_speed)
+    };
+    let (auto, meaning) = score("auto", "auto.csv");
+    assert!(meaning.starts_with("3-D speed"), "{meaning}");
+    assert!(meaning.contains("detected at"), "{meaning}");
+    assert!(auto.vel_rms_mps <= 0.1, "vel {}", auto.vel_rms_mps);
+    assert!(auto.pos_h_rms_m <= 1.0, "hpos {}", auto.pos_h_rms_m);
+    assert!(auto.tilt_rms_deg <= 0.3, "tilt {}", auto.tilt_rms_deg);
+    let (forced, meaning) = score("horizontal", "horizontal.csv");
+    assert!(meaning.contains("configured"), "{meaning}");
+    assert!(
+        forced.vel_rms_mps > 2.0 * auto.vel_rms_mps,
+        "vel read as ground speed {} vs auto {}",
+        forced.vel_rms_mps,
+        auto.vel_rms_mps
+    );
+}

@@ -229,6 +229,11 @@ impl Estimator {
         self.gps.resets
     }
 
+    /// What GPS_RAW_INT `vel` was read as, and how that was decided.
+    pub fn gps_speed_meaning(&self) -> String {
+        self.gps.speed_meaning.describe()
+    }
+
     pub fn mag_disturbed(&self) -> u64 {
         self.mag.disturbed
     }
@@ -587,6 +592,12 @@ impl Estimator {
             None => (10.0, 2.0),
         };
         self.init_covariance(tilt_std, yaw_std, svel, sh, bg_std);
+        // Unless `vel` is known to be ground speed, a climb may be in it (the
+        // vertical velocity is not known yet): the horizontal speed is then
+        // anywhere in 0..|s|, so σ_NE ≥ |s|.
+        if gps.is_some() && self.gps.speed_meaning.p_3d() > 0.0 && speed > svel {
+            self.core.reset_block(VEL, 2, speed * speed);
+        }
         if yaw_from_mag {
             self.correlate_heading_with_mag_states(roll, pitch, tilt_std);
         }
@@ -857,6 +868,7 @@ impl Estimator {
         self.core.alt_ref_m = Some(here.alt_m);
         self.core.set_location(here.lat_rad, here.alt_m);
         self.counters.reanchors += 1;
+
         self.bump_reset_counter();
         info!(
             lat_deg = here.lat_rad.to_degrees(),

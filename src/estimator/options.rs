@@ -79,6 +79,10 @@ pub struct GpsOptions {
     pub reset_after_s: f64,
     /// No fused fix for this long → dead reckoning, s.
     pub timeout_s: f64,
+    /// What GPS_RAW_INT `vel` is: "horizontal" (ground speed, as MAVLink
+    /// defines it), "3d" (|v_NED|: PX4 with a DroneCAN GNSS), or "auto"
+    /// (decided from climbs and descents; see `aid::gps`).
+    pub speed: String,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
