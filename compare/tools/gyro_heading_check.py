@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""Heading over a short log, checked against the gyros alone.
+
+Over half a minute a MEMS gyro drifts well under a degree, so the yaw
+integrated from the raw rates (Euler kinematics with the autopilot's roll and
+pitch), started from the autopilot's heading at --anchor (a time it agreed
+with magnetometer + declination), is a reference that no magnetometer
+disturbance can reach. Prints the RMS and worst difference of our yaw and of
+the autopilot's yaw against it, and the autopilot's heading resets.
+
+    python3 compare/tools/gyro_heading_check.py FLIGHT.tlog OUR_ESTIMATES.csv \
+        --anchor 1094.5 [--ulog source.ulg]
+
+Needs pymavlink (and pyulog for --ulog). Not used by the tests.
+"""
+import argparse
+import bisect
+import csv
+import math
+
+from pymavlink import mavutil
+
+
+def wrap(d):
+    return (d + 180.0) % 360.0 - 180.0
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("tlog")
+    ap.add_argument("estimates")
+    ap.add_argument("--anchor", type=float, required=True, help="boot time, s")
+    ap.add_argument("--ulog", help="source ULog: list EKF2 heading resets")
+    a = ap.parse_args()
+
+    m = mavutil.mavlink_connection(a.tlog)
+    att, imu = [], []
+    while True:
+        msg = m.recv_match(type=["ATTITUDE", "HIGHRES_IMU"])
+        if msg is None:
+            break
+        if msg.get_type() == "ATTITUDE":
+            att.append((msg.time_boot_ms / 1e3, math.degrees(msg.yaw), msg.roll, msg.pitch))
+        else:
+            imu.append((msg.time_usec / 1e6, msg.ygyro, msg.zgyro))
+    at = [x[0] for x in att]
+
+    def att_at(t):
+        return att[max(0, bisect.bisect(at, t) - 1)]
+
+    # ψ̇ = (q sin φ + r cos φ) / cos θ
+    psi, gyro = 0.0, []
+    for i in range(1, len(imu)):
+        t, q, r = imu[i]
+        _, _, roll, pitch = att_at(t)
+        psi += math.degrees((q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)) * (
+            t - imu[i - 1][0]
+        )
+        gyro.append((t, psi))
+    gt = [g[0] for g in gyro]
+
+    def gyro_at(t):
+        return gyro[max(0, bisect.bisect(gt, t) - 1)][1]
+
+    base = att_at(a.anchor)[1] - gyro_at(a.anchor)
+
+    def ref(t):
+        return wrap(base + gyro_at(t))
+
+    ours = [(int(r["time_usec"]) / 1e6, float(r["yaw_deg"])) for r in csv.DictReader(open(a.estimates))]
+    start = ours[0][0]
+    d_ours = [wrap(y - ref(t)) for t, y in ours]
+    d_ap = [wrap(y - ref(t)) for t, y, _, _ in att if t >= start]
+
+    def rms(v):
+        return math.sqrt(sum(x * x for x in v) / len(v))
+
+    print(f"reference: autopilot yaw at {a.anchor:.2f} s + integrated gyro; from {start:.2f} s")
+    print(f"ours      − gyro reference: RMS {rms(d_ours):5.2f}°  worst {max(map(abs, d_ours)):5.2f}°")
+    print(f"autopilot − gyro reference: RMS {rms(d_ap):5.2f}°  worst {max(map(abs, d_ap)):5.2f}°")
+    if a.ulog:
+        import pyulog
+
+        u = pyulog.ULog(a.ulog, ["vehicle_local_position"])
+        v = u.data_list[0].data
+        rc = v["heading_reset_counter"]
+        for j in range(1, len(rc)):
+            if rc[j] != rc[j - 1]:
+                print(
+                    f"autopilot heading reset at {v['timestamp'][j] / 1e6:.3f} s: "
+                    f"{math.degrees(v['delta_heading'][j]):+.2f}°"
+                )
+
+
+if __name__ == "__main__":
+    main()
