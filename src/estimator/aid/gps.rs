@@ -94,7 +94,8 @@ struct TrackPoint {
 /// (a climb or descent: |v_ref| − |v_ref,NE| ≥ 0.1 m/s, v̂_D known to 0.3
 /// m/s), each fix adds `(e_h² − e_3d²) / 2σ²` to the log-odds of the 3-D
 /// reading, with `e_h = s − |v_ref,NE|`, `e_3d = s − |v_ref|`, and σ² the
-/// speed noise plus the track's (√2 σ_pos / Δt)² plus σ_D². Level flight is no
+/// speed noise plus the track's (white position noise at both ends and the
+/// change of the correlated GPS error over Δt, divided by Δt²) plus σ_D². Level flight is no
 /// evidence (the readings agree there). Until decided,
 /// [`horizontal_velocity`] fuses the mixture of both readings with the
 /// current probabilities.
@@ -107,6 +108,10 @@ pub struct SpeedMeaningDetector {
     log_odds_3d: f64,
     /// Time of the last evidence fix, µs.
     last_evidence_us: Option<u64>,
+    /// The fixes' time-correlated position error (Gauss–Markov σ, m, and
+    /// correlation time, s): it moves the track as well.
+    correlated_error_std_m: f64,
+    correlated_error_time_s: f64,
     track: [TrackPoint; TRACK_LEN],
     track_count: usize,
     track_next: usize,
@@ -120,10 +125,19 @@ impl SpeedMeaningDetector {
             evidence_fixes: 0,
             log_odds_3d: PRIOR_LOG_ODDS_3D,
             last_evidence_us: None,
+            correlated_error_std_m: 0.0,
+            correlated_error_time_s: 1.0,
             track: [TrackPoint::default(); TRACK_LEN],
             track_count: 0,
             track_next: 0,
         }
+    }
+
+    /// Counts the fixes' correlated position error in the track's noise.
+    pub fn with_correlated_error(mut self, std_m: f64, time_s: f64) -> SpeedMeaningDetector {
+        self.correlated_error_std_m = std_m;
+        self.correlated_error_time_s = time_s.max(1e-3);
+        self
     }
 
     /// Probability that `vel` is the 3-D speed.
@@ -207,12 +221,17 @@ impl SpeedMeaningDetector {
         if v_3d - v_ne < DETECT_MIN_DIFFERENCE_MPS {
             return None;
         }
-        let sigma_track = std::f64::consts::SQRT_2 * pos_sigma_m / dt;
+        // Track noise: the white position noise at both ends, and the change
+        // of the Gauss–Markov error over dt, Var = 2σ²(1 − e^(−dt/τ)).
+        let drift_var = 2.0
+            * self.correlated_error_std_m.powi(2)
+            * (1.0 - (-dt / self.correlated_error_time_s).exp());
+        let track_var = (2.0 * pos_sigma_m * pos_sigma_m + drift_var) / (dt * dt);
         // The mean velocity is the midpoint's only under constant
         // acceleration: a changing one (seen as the halves' velocities
         // differing) counts as model error, a quarter of that change.
         let var = mid.speed_sigma_mps.powi(2)
-            + sigma_track.powi(2)
+            + track_var
             + mid.vd_std_mps.powi(2)
             + (0.25 * change).powi(2);
         self.evidence_fixes += 1;
@@ -460,7 +479,8 @@ impl GpsAid {
             good_since_us: None,
             opts: opts.clone(),
             gate: Gate::from_sigma(opts.gate_sigma),
-            speed_meaning: SpeedMeaningDetector::configured(configured_speed_meaning(opts)),
+            speed_meaning: SpeedMeaningDetector::configured(configured_speed_meaning(opts))
+                .with_correlated_error(opts.correlated_error_std_m, opts.correlated_error_time_s),
         }
     }
 
