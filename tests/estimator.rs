@@ -241,3 +241,40 @@ fn imu_lag_predicts_the_output_forward_by_rate_times_lag() {
     let lead = last_yaw(20.0) - last_yaw(0.0);
     assert!((lead - rate * 0.02).abs() < 1e-3, "lead {lead} rad");
 }
+
+#[test]
+fn a_heading_corrected_for_declination_keeps_tilt_and_accel_bias_apart() {
+    // Aligned at rest before any GPS fix (declination unknown: 0), then the
+    // first fix brings the WMM declination (3.5° at Zurich) and the heading
+    // is turned by it. At rest a horizontal accelerometer bias and a tilt
+    // are indistinguishable, so the tilt σ must stay near σ_ba / g (here
+    // 0.065 m/s² / g = 0.38°), and the tilt error the bias causes (0.1 m/s²
+    // → 0.58° in pitch) must stay inside it. Turning the state without its
+    // covariance made the zero-velocity updates "separate" the two: on the
+    // ArduCopter SITL flight (12° declination) the tilt σ fell to 0.15°.
+    let st = Static {
+        accel_bias: Vector3::new(0.1, -0.08, 0.05),
+        ..zurich_static()
+    };
+    let samples: Vec<Sample> = static_stream(&st, 60.0, 11)
+        .into_iter()
+        .filter(|s| !matches!(s, Sample::Gps(g) if g.time_us < 25_000_000))
+        .collect();
+    let (_, out) = run(&samples);
+    let last = out.last().unwrap();
+    assert_eq!(last.mode, NavMode::Navigating);
+    let (_, pitch, _) = last.euler_rad();
+    let (_, tp, _) = st.q_nb.euler_angles();
+    let sigma = last.att_std_rpy_rad;
+    println!(
+        "pitch error {:.3}°, σ roll/pitch {:.3}°/{:.3}°",
+        (pitch - tp).to_degrees(),
+        sigma.x.to_degrees(),
+        sigma.y.to_degrees()
+    );
+    assert!(
+        sigma.x.to_degrees() > 0.3 && sigma.y.to_degrees() > 0.3,
+        "{sigma}"
+    );
+    assert!((pitch - tp).abs() < 3.0 * sigma.y);
+}

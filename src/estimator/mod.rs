@@ -562,6 +562,11 @@ impl Estimator {
             .unwrap_or((0.0, 0.0));
         let course = vel_e.atan2(vel_n);
         let speed = vel_n.hypot(vel_e);
+        // The GPS velocity is in true NED: take the heading in it too (the
+        // declination at the fix), not magnetic + a guess to be turned later.
+        if let Some(field) = gps.and_then(|g| self.field_at(g.lat_deg, g.lon_deg, g.alt_msl_m)) {
+            self.mag.model = Some(field);
+        }
         let declination = self.mag.declination_rad();
         let yaw_from_mag = self.opts.mag.enabled && self.last_mag.is_some();
         let (yaw, yaw_std) = match (self.opts.mag.enabled, self.last_mag) {
@@ -750,11 +755,11 @@ impl Estimator {
         let new_decl = self.mag.declination_rad();
         let d_decl = new_decl - self.declination_used_rad;
         if self.opts.mag.enabled && self.last_mag.is_some() && d_decl.abs() > 1e-6 {
-            let rz = UnitQuaternion::from_rotation_matrix(&Rotation3::from_axis_angle(
-                &Vector3::z_axis(),
-                d_decl,
-            ));
-            self.core.x.q_nb = rz * self.core.x.q_nb;
+            // The heading was magnetic + the declination guessed at
+            // alignment: turn the whole navigation frame (state and P) by
+            // the difference.
+            let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), d_decl);
+            self.rotate_nav_frame(&rz, &Vector3::zeros());
         }
         self.declination_used_rad = new_decl;
         if let Some(m) = self.mag.model {
@@ -847,23 +852,8 @@ impl Estimator {
     fn reanchor(&mut self, old: LocalFrame, here: Geodetic) {
         let new = LocalFrame::new(here);
         let c = Rotation3::from_matrix_unchecked(old.rot_to(&new));
-        let cm = c.into_inner();
-        let cq = UnitQuaternion::from_rotation_matrix(&c);
         let p0 = self.core.x.pos_ned_m;
-        self.core.flush_covariance();
-        let x = &mut self.core.x;
-        x.q_nb = cq * x.q_nb;
-        x.vel_ned_mps = cm * x.vel_ned_mps;
-        x.pos_ned_m = Vector3::zeros();
-        x.mag_earth_ned_gauss = cm * x.mag_earth_ned_gauss;
-        x.gps_err_ned_m = cm * x.gps_err_ned_m;
-        let mut t = Cov::identity();
-        for b in [ATT, VEL, POS, MAG_N, GPS_ERR] {
-            t.fixed_view_mut::<3, 3>(b, b).copy_from(&cm);
-        }
-        self.core.p = t * self.core.p * t.transpose();
-        self.core.history.reframe(&c, &p0);
-        self.start_offset_ned_m = cm * (self.start_offset_ned_m + p0);
+        self.rotate_nav_frame(&c, &p0);
         self.core.frame = Some(new);
         self.core.alt_ref_m = Some(here.alt_m);
         self.core.set_location(here.lat_rad, here.alt_m);
@@ -875,6 +865,32 @@ impl Estimator {
             lon_deg = here.lon_rad.to_degrees(),
             "local origin moved to the vehicle (re-anchored)"
         );
+    }
+
+    /// Re-express the navigation state in axes rotated by `c`, about `p0`:
+    /// `q ← C q`, `v ← C v`, `p ← C (p − p₀)`, the earth field and GPS error
+    /// likewise, the history too, and `P ← T P Tᵀ` with `T` = C on those
+    /// blocks. The attitude error is global (NED), so it turns with the axes:
+    /// `R' = C R` makes `I + [δθ']× = C (I + [δθ]×) Cᵀ`, i.e. `δθ' = C δθ`.
+    /// Without the `P` part, the tilt ↔ accelerometer-bias correlation the
+    /// zero-velocity updates built would point along the old axes.
+    fn rotate_nav_frame(&mut self, c: &Rotation3<f64>, p0: &Vector3<f64>) {
+        let cm = c.into_inner();
+        let cq = UnitQuaternion::from_rotation_matrix(c);
+        self.core.flush_covariance();
+        let x = &mut self.core.x;
+        x.q_nb = cq * x.q_nb;
+        x.vel_ned_mps = cm * x.vel_ned_mps;
+        x.pos_ned_m = cm * (x.pos_ned_m - p0);
+        x.mag_earth_ned_gauss = cm * x.mag_earth_ned_gauss;
+        x.gps_err_ned_m = cm * x.gps_err_ned_m;
+        let mut t = Cov::identity();
+        for b in [ATT, VEL, POS, MAG_N, GPS_ERR] {
+            t.fixed_view_mut::<3, 3>(b, b).copy_from(&cm);
+        }
+        self.core.p = t * self.core.p * t.transpose();
+        self.core.history.reframe(c, p0);
+        self.start_offset_ned_m = cm * (self.start_offset_ned_m + p0);
     }
 
     /// Roll, pitch, yaw σ: the NED attitude covariance rotated into the
