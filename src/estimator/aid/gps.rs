@@ -435,6 +435,49 @@ pub fn gps_velocity_measurement(
     }
 }
 
+/// Below this estimated |v| the 3-D speed is converted to a horizontal
+/// velocity instead (|v| is not differentiable at 0), m/s.
+const SPEED_3D_MIN_MPS: f64 = 1.0;
+/// Below this estimated horizontal speed the course says little (receivers
+/// hold or smear it when nearly still), m/s.
+const COURSE_MIN_MPS: f64 = 1.0;
+
+/// A known 3-D speed `s = |v_NED|` (σ `sigma_mps`) with its horizontal course
+/// `course_ne` (unit vector): two rows, `s − |v̂|` with `H = v̂ᵀ/|v̂|`, and the
+/// velocity across the course, `0 − c⊥·v̂_NE` with `c⊥ = (−c_E, c_N)`. The
+/// receiver's own velocity lies along its course, so the cross-course row has
+/// the velocity noise; when the estimated horizontal speed is below
+/// `COURSE_MIN_MPS` the course is noise-driven and the row gets σ = 10 m/s.
+pub fn gps_speed_3d_measurement(
+    speed_mps: f64,
+    course_ne: &Vector2<f64>,
+    predicted_vel_ned_mps: &Vector3<f64>,
+    sigma_mps: f64,
+) -> Measurement<2> {
+    let v = predicted_vel_ned_mps;
+    let norm = v.norm().max(1e-9);
+    let across = Vector2::new(-course_ne.y, course_ne.x);
+    let mut h = SMatrix::<f64, 2, N>::zeros();
+    for k in 0..3 {
+        h[(0, VEL + k)] = v[k] / norm;
+    }
+    h[(1, VEL)] = across.x;
+    h[(1, VEL + 1)] = across.y;
+    let sigma_across = if v.xy().norm() >= COURSE_MIN_MPS {
+        sigma_mps
+    } else {
+        10.0
+    };
+    Measurement {
+        innovation: SVector::<f64, 2>::new(speed_mps - norm, -across.dot(&v.xy())),
+        h,
+        r: SMatrix::<f64, 2, 2>::from_diagonal(&Vector2::new(
+            sigma_mps * sigma_mps,
+            sigma_across * sigma_across,
+        )),
+    }
+}
+
 /// What the estimator must do after a GPS sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum GpsEvent {
@@ -611,9 +654,22 @@ impl GpsAid {
             }
         }
         let vel_outcome = if s.vel_valid {
-            let (v_ne, sigma) = self.horizontal_velocity(s, svel, past.vel_ned_mps.z, vd_std);
-            let m = gps_velocity_measurement(&v_ne, &past.vel_ned_mps, sigma);
-            Some(core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us))
+            let speed = s.vel_n_mps.hypot(s.vel_e_mps);
+            let outcome = if self.speed_meaning.p_3d() >= 1.0
+                && past.vel_ned_mps.norm() >= SPEED_3D_MIN_MPS
+                && speed > 0.0
+            {
+                // Known 3-D speed and a speed the root is well-behaved at:
+                // fuse |v| itself (it informs v_D too) and the course.
+                let course = Vector2::new(s.vel_n_mps, s.vel_e_mps) / speed;
+                let m = gps_speed_3d_measurement(speed, &course, &past.vel_ned_mps, svel);
+                core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us)
+            } else {
+                let (v_ne, sigma) = self.horizontal_velocity(s, svel, past.vel_ned_mps.z, vd_std);
+                let m = gps_velocity_measurement(&v_ne, &past.vel_ned_mps, sigma);
+                core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us)
+            };
+            Some(outcome)
         } else {
             None
         };
@@ -808,6 +864,17 @@ mod tests {
         let z = Vector3::new(1.0, 2.0, 3.0);
         let m = gps_position_measurement(&z, &predict_gps_position(&x.pos_ned_m, &x), 1.0, 2.0);
         check(&x, |x| predict_gps_position(&x.pos_ned_m, x), &m.h, 1e-6);
+        let course = Vector2::new(0.6, 0.8);
+        let m = gps_speed_3d_measurement(4.0, &course, &x.vel_ned_mps, 0.3);
+        check(
+            &x,
+            |x| {
+                let v = x.vel_ned_mps;
+                Vector2::new(v.norm(), -course.y * v.x + course.x * v.y)
+            },
+            &m.h,
+            1e-6,
+        );
         let m = gps_velocity_measurement(&Vector2::new(1.0, 2.0), &x.vel_ned_mps, 0.3);
         check(
             &x,
