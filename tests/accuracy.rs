@@ -44,6 +44,28 @@ fn survey_ardupilot_50_hz_meets_the_accuracy_targets() {
 }
 
 #[test]
+fn cruise_meets_every_target_in_both_flavours() {
+    // The fixed-wing cruise: 15 s static start, 18 m/s with banked turns.
+    for flavour in [Flavour::Px4, Flavour::ArduPilot] {
+        let r = replay_and_score("cruise", flavour);
+        assert!(r.tilt_rms_deg <= 0.3, "{flavour} tilt {}", r.tilt_rms_deg);
+        assert!(r.yaw_rms_deg <= 1.5, "{flavour} yaw {}", r.yaw_rms_deg);
+        assert!(r.vel_rms_mps <= 0.1, "{flavour} vel {}", r.vel_rms_mps);
+        assert!(
+            r.vel_vert_rms_mps <= 0.1,
+            "{flavour} vd {}",
+            r.vel_vert_rms_mps
+        );
+        assert!(r.pos_h_rms_m <= 1.0, "{flavour} hpos {}", r.pos_h_rms_m);
+        assert!(
+            (0.90..=0.99).contains(&r.within_2sigma_all),
+            "{flavour} consistency {}",
+            r.within_2sigma_all
+        );
+    }
+}
+
+#[test]
 fn figure8_stays_bounded() {
     // The figure-eight misses the 0.3° tilt target (README: 0.51°); this
     // guards the figures we have so that a regression shows.
