@@ -297,6 +297,13 @@ impl Config {
 
         let b = &self.baro;
         v.float("baro.noise_m", b.noise_m, 0.001, 100.0)?;
+        v.float("baro.ground_effect_std_m", b.ground_effect_std_m, 0.0, 50.0)?;
+        v.float(
+            "baro.ground_effect_height_m",
+            b.ground_effect_height_m,
+            0.0,
+            50.0,
+        )?;
         v.float("baro.bias_random_walk", b.bias_random_walk, 0.0, 10.0)?;
         v.float(
             "baro.initial_bias_std_m",

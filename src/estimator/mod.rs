@@ -64,6 +64,9 @@ use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
 const MAX_IMU_GAP_S: f64 = 1.0;
 /// Gaps longer than this are integrated in sub-steps of at most this, s.
 const MAX_IMU_STEP_S: f64 = 0.02;
+/// A take-off or landing passes through the rotor-wash zone within this long
+/// after the last rest, µs.
+const GROUND_EFFECT_MAX_US: u64 = 5_000_000;
 
 /// Counters of what the estimator saw and did (for summaries).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -116,6 +119,11 @@ pub struct Estimator {
     last_mag: Option<MagSample>,
     last_gps: Option<GpsSample>,
     last_baro_alt_m: Option<f64>,
+    /// NED down position of the ground: where the vehicle last rested (or
+    /// started in the air), for the baro's ground-effect dead zone.
+    ground_down_m: Option<f64>,
+    /// When the vehicle last rested (or started in the air), µs.
+    ground_time_us: u64,
     /// Declination used at alignment (to correct yaw when the location becomes known).
     declination_used_rad: f64,
     /// Interval before the latest IMU sample, s.
@@ -170,6 +178,8 @@ impl Estimator {
             last_mag: None,
             last_gps: None,
             last_baro_alt_m: None,
+            ground_down_m: None,
+            ground_time_us: 0,
             declination_used_rad: 0.0,
             yaw_floor_std_rad: 0.0,
             last_imu_dt_s: 0.0,
@@ -267,6 +277,7 @@ impl Estimator {
         self.last_mag = None;
         self.last_gps = None;
         self.last_baro_alt_m = None;
+        self.ground_down_m = None;
         self.start_offset_ned_m = Vector3::zeros();
         self.mag.model = if self.opts.gps.enabled {
             None
@@ -364,6 +375,10 @@ impl Estimator {
 
         if let Some(st) = &stats {
             self.quiet_updates(s.time_us, at_rest, st);
+        }
+        if at_rest {
+            self.ground_down_m = Some(self.core.x.pos_ned_m.z);
+            self.ground_time_us = s.time_us;
         }
         self.update_mode(s.time_us, at_rest);
         self.guard_finite();
@@ -583,6 +598,10 @@ impl Estimator {
         x.q_nb = q;
         x.vel_ned_mps = Vector3::new(vel_n, vel_e, 0.0);
         x.pos_ned_m = Vector3::zeros();
+        // Perhaps just lifting off (a vehicle armed and spinning): treat the
+        // start height as the ground for the baro's ground effect.
+        self.ground_down_m = Some(0.0);
+        self.ground_time_us = s.time_us;
         x.gyro_bias_radps = Vector3::zeros();
         x.accel_bias_mps2 = Vector3::zeros();
         self.init_mag_states(&q);
@@ -726,6 +745,9 @@ impl Estimator {
             .unwrap_or(self.core.x.pos_ned_m);
         let dpos = -past;
         self.core.x.pos_ned_m += dpos;
+        if let Some(g) = &mut self.ground_down_m {
+            *g += dpos.z;
+        }
         self.core.history.shift(&dpos, &Vector3::zeros());
         self.start_offset_ned_m -= dpos;
         let (sh, sv, _) = self.gps.sigmas(g);
@@ -791,7 +813,11 @@ impl Estimator {
         }
         let gps_height = self.opts.gps.fuse_height
             && self.gps.pos.since_fused_s(s.time_us) < self.opts.gps.timeout_s;
-        self.baro.fuse(&mut self.core, s, gps_height);
+        let near_ground = self.ground_down_m.is_some_and(|g| {
+            g - self.core.x.pos_ned_m.z < self.opts.baro.ground_effect_height_m
+                && s.time_us.saturating_sub(self.ground_time_us) < GROUND_EFFECT_MAX_US
+        });
+        self.baro.fuse(&mut self.core, s, gps_height, near_ground);
         None
     }
 
@@ -891,6 +917,10 @@ impl Estimator {
         self.core.p = t * self.core.p * t.transpose();
         self.core.history.reframe(c, p0);
         self.start_offset_ned_m = cm * (self.start_offset_ned_m + p0);
+        // The ground is a point below the vehicle; its depth changes with p₀.
+        if let Some(g) = &mut self.ground_down_m {
+            *g -= p0.z;
+        }
     }
 
     /// Roll, pitch, yaw σ: the NED attitude covariance rotated into the

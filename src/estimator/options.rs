@@ -96,6 +96,12 @@ pub struct BaroOptions {
     /// Initial bias σ at the first GPS height, m.
     pub initial_bias_std_m: f64,
     pub gate_sigma: f64,
+    /// Rotor wash near the ground raises the static pressure, so the baro
+    /// reads low at take-off and landing: within `ground_effect_height_m` of
+    /// the height of the last rest (and 5 s of leaving it) this 1σ is added
+    /// to `noise_m`, m; 0 = off (see `aid::baro::measurement_sigma_m`).
+    pub ground_effect_std_m: f64,
+    pub ground_effect_height_m: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -41,6 +41,22 @@ pub fn baro_measurement(
     }
 }
 
+/// The baro altitude σ: near the ground (take-off and landing, within
+/// `ground_effect_height_m` of the last rest and 5 s of leaving it) the rotor
+/// wash raises the static pressure and the baro reads low, by ≈ 2 m on the
+/// PX4 cubeorange take-off; that error is added as noise,
+/// `σ = √(noise² + ground_effect_std²)`. (EKF2 uses a one-sided dead zone,
+/// EKF2_GND_EFF_DZ; with a noisy baro and no land detector to end it, a dead
+/// zone biases the height upward, measured on the mock: v_D RMS 0.007 → 0.17
+/// m/s on the air start.)
+pub fn measurement_sigma_m(o: &BaroOptions, in_ground_effect: bool) -> f64 {
+    if in_ground_effect {
+        o.noise_m.hypot(o.ground_effect_std_m)
+    } else {
+        o.noise_m
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct BaroAid {
     pub status: AidStatus,
@@ -64,6 +80,7 @@ impl BaroAid {
         core: &mut Core,
         s: &BaroSample,
         bias_observable: bool,
+        in_ground_effect: bool,
     ) -> Option<Outcome> {
         if !self.opts.enabled {
             return None;
@@ -77,7 +94,8 @@ impl BaroAid {
                 return None;
             }
         };
-        let meas = baro_measurement(alt, &core.x, alt_ref, self.opts.noise_m);
+        let sigma = measurement_sigma_m(&self.opts, in_ground_effect);
+        let meas = baro_measurement(alt, &core.x, alt_ref, sigma);
         let frozen: &[usize] = if bias_observable { &[] } else { &[BBARO] };
         Some(core.fuse(&meas, &self.gate, frozen, &mut self.status, s.time_us))
     }
@@ -94,6 +112,21 @@ mod tests {
         // ISA: 89 874.6 Pa at 1000 m, 79 495.2 Pa at 2000 m.
         assert!((pressure_altitude_m(89_874.6) - 1000.0).abs() < 0.5);
         assert!((pressure_altitude_m(79_495.2) - 2000.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn near_the_ground_the_rotor_wash_error_is_added_as_noise() {
+        let opts = BaroOptions {
+            enabled: true,
+            noise_m: 0.5,
+            bias_random_walk: 0.01,
+            initial_bias_std_m: 5.0,
+            gate_sigma: 5.0,
+            ground_effect_std_m: 2.0,
+            ground_effect_height_m: 2.0,
+        };
+        assert_eq!(measurement_sigma_m(&opts, false), 0.5);
+        assert!((measurement_sigma_m(&opts, true) - 4.25f64.sqrt()).abs() < 1e-12);
     }
 
     #[test]
