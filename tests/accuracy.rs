@@ -262,3 +262,40 @@ fn a_3d_gps_speed_is_detected_and_read_as_such() {
         auto.vel_rms_mps
     );
 }
+
+#[test]
+fn the_take_off_ground_effect_on_the_baro_is_absorbed() {
+    // The mock's rotor wash: the baro reads 2 m low at the ground, fading
+    // out by 1.5 m, while the rotors run (PX4 cubeorange log: 2.1 m). The
+    // default's added baro noise near the ground must keep the vertical
+    // velocity right through the take-off and landing; without it
+    // (ground_effect_std_m = 0) the baro pulls v_D the wrong way.
+    let dir = tempfile::tempdir().unwrap();
+    let tlog = dir.path().join("f.tlog");
+    let truth = dir.path().join("truth.csv");
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.baro.ground_effect_m = 2.0;
+    record(&sc, Flavour::Px4, &tlog, &truth).unwrap();
+    let score = |std_m: f64, name: &str| {
+        let mut cfg = Config::embedded_default();
+        cfg.baro.ground_effect_std_m = std_m;
+        let est = dir.path().join(name);
+        run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
+        let r = score_csv_with(&est, &truth, &ScoreOptions::default()).unwrap();
+        println!("baro.ground_effect_std_m = {std_m}:\n{r}");
+        r
+    };
+    let on = score(
+        Config::embedded_default().baro.ground_effect_std_m,
+        "on.csv",
+    );
+    let off = score(0.0, "off.csv");
+    assert!(on.vel_vert_rms_mps <= 0.015, "vd {}", on.vel_vert_rms_mps);
+    assert!(on.tilt_rms_deg <= 0.3, "tilt {}", on.tilt_rms_deg);
+    assert!(
+        on.vel_vert_rms_mps < 0.6 * off.vel_vert_rms_mps,
+        "vd with {} vs without {}",
+        on.vel_vert_rms_mps,
+        off.vel_vert_rms_mps
+    );
+}

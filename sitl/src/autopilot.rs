@@ -15,7 +15,7 @@ use crate::faults::{Fault, sensor_faults_at};
 use crate::geodesy::Geodetic;
 use crate::live_score::{EstimateScorer, Rms, TruthPoint};
 use crate::scenario::Scenario;
-use crate::sensors::baro::{BaroModel, BaroReading};
+use crate::sensors::baro::{self, BaroModel, BaroReading};
 use crate::sensors::gps::{GpsFix, GpsModel};
 use crate::sensors::imu::{ImuModel, ImuReading};
 use crate::sensors::mag::{MagModel, earth_field_ned_gauss};
@@ -337,8 +337,19 @@ impl Autopilot {
         if t + EPS >= self.next_baro_t {
             // Keep the sensor's own cadence; a sensor faster than the IMU runs once per step.
             self.next_baro_t = (self.next_baro_t + 1.0 / self.sc.baro.rate_hz).max(t + EPS);
+            let rotors_on = self.sc.vehicle == "multicopter" && t >= self.armed_from_t;
+            let ground_effect = if rotors_on {
+                baro::ground_effect_m(
+                    truth.geo.height_m - self.sc.location.alt_m,
+                    self.sc.baro.ground_effect_m,
+                    self.sc.baro.ground_effect_height_m,
+                )
+            } else {
+                0.0
+            };
             self.last_baro = self.baro.sample(
                 truth.geo.height_m,
+                ground_effect,
                 1.0 / self.sc.baro.rate_hz,
                 faults.baro_spikes,
             );

@@ -282,6 +282,12 @@ pub struct BaroConfig {
     pub initial_bias_m: f64,
     /// Altitude bias random walk, m/√s.
     pub bias_rw_m_rts: f64,
+    /// Rotor-wash ground effect (multicopters, armed): near the ground the
+    /// static pressure rises and the baro reads low by this much at the
+    /// ground, fading linearly to 0 at `ground_effect_height_m`, m; 0 = off.
+    pub ground_effect_m: f64,
+    /// Height above the start ground where the ground effect ends, m.
+    pub ground_effect_height_m: f64,
 }
 
 impl Default for BaroConfig {
@@ -291,6 +297,8 @@ impl Default for BaroConfig {
             noise_pa: 1.5,
             initial_bias_m: 2.0,
             bias_rw_m_rts: 0.01,
+            ground_effect_m: 0.0,
+            ground_effect_height_m: 1.5,
         }
     }
 }

@@ -60,9 +60,17 @@ impl BaroModel {
         }
     }
 
-    /// Measure at true altitude `alt_m`; advance the bias by `dt_s`.
-    pub fn sample(&mut self, alt_m: f64, dt_s: f64, spikes: Option<(f64, f64)>) -> BaroReading {
-        let mut p = isa_pressure_pa(alt_m + self.bias_m) + gauss(&mut self.rng) * self.noise_pa;
+    /// Measure at true altitude `alt_m`, with `offset_m` of altitude error
+    /// from the environment (ground effect); advance the bias by `dt_s`.
+    pub fn sample(
+        &mut self,
+        alt_m: f64,
+        offset_m: f64,
+        dt_s: f64,
+        spikes: Option<(f64, f64)>,
+    ) -> BaroReading {
+        let mut p =
+            isa_pressure_pa(alt_m + offset_m + self.bias_m) + gauss(&mut self.rng) * self.noise_pa;
         if let Some((mag, prob)) = spikes
             && self.rng.random_bool(prob)
         {
@@ -76,9 +84,27 @@ impl BaroModel {
     }
 }
 
+/// Rotor-wash ground effect: the baro altitude error at height `agl_m` above
+/// the ground, −`at_ground_m` at the ground fading linearly to 0 at
+/// `height_m` (the pressure under a hovering rotor rises near the ground).
+pub fn ground_effect_m(agl_m: f64, at_ground_m: f64, height_m: f64) -> f64 {
+    if at_ground_m <= 0.0 || height_m <= 0.0 || agl_m >= height_m {
+        return 0.0;
+    }
+    -at_ground_m * (1.0 - agl_m.max(0.0) / height_m)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ground_effect_reads_low_at_the_ground_and_fades_out() {
+        assert_eq!(ground_effect_m(0.0, 2.0, 1.5), -2.0);
+        assert!((ground_effect_m(0.75, 2.0, 1.5) + 1.0).abs() < 1e-12);
+        assert_eq!(ground_effect_m(1.5, 2.0, 1.5), 0.0);
+        assert_eq!(ground_effect_m(0.0, 0.0, 1.5), 0.0);
+    }
 
     #[test]
     fn isa_matches_the_standard_table() {
@@ -101,7 +127,7 @@ mod tests {
         let p0 = isa_pressure_pa(300.0);
         let n = 20_000;
         let var: f64 = (0..n)
-            .map(|_| (b.sample(300.0, 0.02, None).pressure_pa - p0).powi(2))
+            .map(|_| (b.sample(300.0, 0.0, 0.02, None).pressure_pa - p0).powi(2))
             .sum::<f64>()
             / n as f64;
         assert!(
@@ -117,7 +143,7 @@ mod tests {
                 crate::sensors::rng(seed, crate::sensors::Stream::Baro),
             );
             for _ in 0..5000 {
-                b.sample(0.0, 0.02, None);
+                b.sample(0.0, 0.0, 0.02, None);
             }
             spread += (b.bias_m - cfg.initial_bias_m).powi(2);
         }
@@ -137,10 +163,12 @@ mod tests {
         let mut b = BaroModel::new(&cfg, crate::sensors::rng(3, crate::sensors::Stream::Baro));
         let p0 = isa_pressure_pa(100.0);
         for _ in 0..100 {
-            assert!((b.sample(100.0, 0.02, None).pressure_pa - p0).abs() < 1e-6);
+            assert!((b.sample(100.0, 0.0, 0.02, None).pressure_pa - p0).abs() < 1e-6);
         }
         let spiked = (0..100)
-            .filter(|_| (b.sample(100.0, 0.02, Some((300.0, 0.5))).pressure_pa - p0).abs() > 299.0)
+            .filter(|_| {
+                (b.sample(100.0, 0.0, 0.02, Some((300.0, 0.5))).pressure_pa - p0).abs() > 299.0
+            })
             .count();
         assert!((25..75).contains(&spiked), "{spiked}");
     }
