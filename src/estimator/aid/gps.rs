@@ -17,7 +17,8 @@
 //!   as ground speed, a vertical climb becomes a horizontal velocity in the
 //!   direction of a noise-driven course. "auto" tells the two apart from the
 //!   fixes themselves ([`SpeedMeaningDetector`]) and, until it knows, fuses
-//!   the mixture of both readings.
+//!   the mixture of both readings; a speed known to be 3-D is fused as |v|
+//!   with its course ([`gps_speed_3d_measurement`]).
 
 use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use tracing::warn;
