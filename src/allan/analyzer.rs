@@ -64,7 +64,7 @@ impl AllanAnalyzer {
         self.push_channels(t_us, &ch)
     }
 
-    /// Push the channel values (layout of [`AllanSensor::groups`]) at `t_us`.
+    /// Push the channel values (layout of [`AllanSensor::groups`](super::AllanSensor::groups)) at `t_us`.
     pub fn push_channels(&mut self, t_us: u64, ch: &[f64; 6]) -> Result<(), AllanError> {
         let n = self.channels;
         if ch[..n].iter().any(|v| !v.is_finite()) {
