@@ -120,7 +120,7 @@ pub struct Estimator {
     last_gps: Option<GpsSample>,
     last_baro_alt_m: Option<f64>,
     /// NED down position of the ground: where the vehicle last rested (or
-    /// started in the air), for the baro's ground-effect dead zone.
+    /// started in the air), for the baro's take-off ground-effect noise.
     ground_down_m: Option<f64>,
     /// When the vehicle last rested (or started in the air), µs.
     ground_time_us: u64,
@@ -884,7 +884,6 @@ impl Estimator {
         self.core.alt_ref_m = Some(here.alt_m);
         self.core.set_location(here.lat_rad, here.alt_m);
         self.counters.reanchors += 1;
-
         self.bump_reset_counter();
         info!(
             lat_deg = here.lat_rad.to_degrees(),

@@ -6,6 +6,7 @@
 
 pub mod baro;
 pub mod gps;
+pub mod gps_speed;
 pub mod mag;
 pub mod tilt;
 pub mod zero_velocity;
