@@ -2,19 +2,40 @@
 //! whole replay path (tlog → decoder → buffer → estimator → CSV), with the
 //! issue's thresholds where the scenario meets them (see README for all figures).
 
-use mavnav::config::Config;
-use mavnav::replay::run_replay;
-use mavnav_sitl::{Flavour, Scenario, ScoreOptions, record, score_csv_with};
+use std::path::PathBuf;
 
-fn replay_and_score(name: &str, flavour: Flavour) -> mavnav_sitl::ScoreReport {
+use mavnav::config::Config;
+use mavnav::replay::{ReplayReport, run_replay};
+use mavnav_sitl::{Flavour, Scenario, ScoreOptions, ScoreReport, record, score_csv_with};
+
+/// A scenario recorded to a tlog and its truth in a temporary directory.
+struct Recorded {
+    dir: tempfile::TempDir,
+    tlog: PathBuf,
+    truth: PathBuf,
+}
+
+fn recorded(sc: &Scenario, flavour: Flavour) -> Recorded {
     let dir = tempfile::tempdir().unwrap();
     let tlog = dir.path().join("f.tlog");
     let truth = dir.path().join("truth.csv");
-    let est = dir.path().join("est.csv");
-    record(&Scenario::load(name).unwrap(), flavour, &tlog, &truth).unwrap();
-    let cfg = Config::embedded_default();
-    run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
-    let r = score_csv_with(&est, &truth, &ScoreOptions::default()).unwrap();
+    record(sc, flavour, &tlog, &truth).unwrap();
+    Recorded { dir, tlog, truth }
+}
+
+impl Recorded {
+    /// Replay with `cfg` into `name` (in the directory) and score it.
+    fn replay_and_score(&self, cfg: &Config, name: &str) -> (ScoreReport, ReplayReport, PathBuf) {
+        let est = self.dir.path().join(name);
+        let rep = run_replay(&self.tlog, cfg, false, Some(&est), false).unwrap();
+        let r = score_csv_with(&est, &self.truth, &ScoreOptions::default()).unwrap();
+        (r, rep, est)
+    }
+}
+
+fn replay_and_score(name: &str, flavour: Flavour) -> ScoreReport {
+    let rec = recorded(&Scenario::load(name).unwrap(), flavour);
+    let (r, _, _) = rec.replay_and_score(&Config::embedded_default(), "est.csv");
     println!("{name} {flavour}:\n{r}");
     r
 }
@@ -77,17 +98,14 @@ fn figure8_stays_bounded() {
 
 #[test]
 fn replay_is_deterministic_to_the_byte() {
-    let dir = tempfile::tempdir().unwrap();
-    let tlog = dir.path().join("f.tlog");
-    let truth = dir.path().join("truth.csv");
     let mut sc = Scenario::load("figure8").unwrap();
     sc.duration_s = Some(40.0);
-    record(&sc, Flavour::Px4, &tlog, &truth).unwrap();
+    let rec = recorded(&sc, Flavour::Px4);
     let cfg = Config::embedded_default();
-    let a = dir.path().join("a.csv");
-    let b = dir.path().join("b.csv");
-    run_replay(&tlog, &cfg, false, Some(&a), false).unwrap();
-    run_replay(&tlog, &cfg, false, Some(&b), false).unwrap();
+    let a = rec.dir.path().join("a.csv");
+    let b = rec.dir.path().join("b.csv");
+    run_replay(&rec.tlog, &cfg, false, Some(&a), false).unwrap();
+    run_replay(&rec.tlog, &cfg, false, Some(&b), false).unwrap();
     let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
     assert!(a.len() > 100_000);
     assert_eq!(a, b);
@@ -99,19 +117,11 @@ fn every_scripted_fault_gets_the_expected_response() {
     // 160–170 s, magnetic disturbance 175–185 s, IMU dropout 190–190.5 s,
     // accelerometer clipping 195–200 s, reboot at 205 s, then packet loss,
     // duplication, reordering and delay jitter on the link.
-    let dir = tempfile::tempdir().unwrap();
-    let tlog = dir.path().join("f.tlog");
-    let truth = dir.path().join("truth.csv");
-    let est = dir.path().join("est.csv");
-    record(
-        &Scenario::load("survey_faults").unwrap(),
-        Flavour::Px4,
-        &tlog,
-        &truth,
-    )
-    .unwrap();
+    let rec = recorded(&Scenario::load("survey_faults").unwrap(), Flavour::Px4);
+    let (tlog, truth) = (&rec.tlog, &rec.truth);
+    let est = rec.dir.path().join("est.csv");
     let cfg = Config::embedded_default();
-    let rep = run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
+    let rep = run_replay(tlog, &cfg, false, Some(&est), false).unwrap();
     println!("{rep}");
     let aid = |name: &str| *rep.aid.iter().find(|a| a.name == name).unwrap();
     // Reboot detected, estimator reset once, and it came back.
@@ -126,7 +136,7 @@ fn every_scripted_fault_gets_the_expected_response() {
     // Outage bridged: during 100–130 s the position stays within 5 m and inside 3σ.
     let outage = score_csv_with(
         &est,
-        &truth,
+        truth,
         &ScoreOptions {
             from_time_usec: Some(100_000_000),
             to_time_usec: Some(130_000_000),
@@ -143,7 +153,7 @@ fn every_scripted_fault_gets_the_expected_response() {
     // The glitch window: the position did not follow the 25 m jump.
     let glitch = score_csv_with(
         &est,
-        &truth,
+        truth,
         &ScoreOptions {
             from_time_usec: Some(150_000_000),
             to_time_usec: Some(156_000_000),
@@ -162,22 +172,11 @@ fn reanchoring_keeps_the_estimate_continuous_and_accurate() {
     // every 300 m it re-anchors several times (7); lat/lon must not jump, the reset
     // counter must count each move, and the accuracy must match the run that
     // never re-anchors.
-    let dir = tempfile::tempdir().unwrap();
-    let tlog = dir.path().join("f.tlog");
-    let truth = dir.path().join("truth.csv");
-    record(
-        &Scenario::load("cruise").unwrap(),
-        Flavour::Px4,
-        &tlog,
-        &truth,
-    )
-    .unwrap();
+    let rec = recorded(&Scenario::load("cruise").unwrap(), Flavour::Px4);
     let score = |reanchor_m: f64, name: &str| {
         let mut cfg = Config::embedded_default();
         cfg.filter.reanchor_distance_m = reanchor_m;
-        let est = dir.path().join(name);
-        run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
-        let r = score_csv_with(&est, &truth, &ScoreOptions::default()).unwrap();
+        let (r, _, est) = rec.replay_and_score(&cfg, name);
         (r, std::fs::read_to_string(est).unwrap())
     };
     let (fixed, _) = score(0.0, "fixed.csv");
@@ -232,18 +231,13 @@ fn a_3d_gps_speed_is_detected_and_read_as_such() {
     // becomes a horizontal velocity along a noise-driven course. The default
     // "auto" must tell it from the climbs and meet the targets; forcing the
     // MAVLink reading must be measurably worse (so the test can fail).
-    let dir = tempfile::tempdir().unwrap();
-    let tlog = dir.path().join("f.tlog");
-    let truth = dir.path().join("truth.csv");
     let mut sc = Scenario::load("survey").unwrap();
     sc.gps.speed_3d = true;
-    record(&sc, Flavour::Px4, &tlog, &truth).unwrap();
+    let rec = recorded(&sc, Flavour::Px4);
     let score = |speed: &str, name: &str| {
         let mut cfg = Config::embedded_default();
         cfg.gps.speed = speed.to_string();
-        let est = dir.path().join(name);
-        let rep = run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
-        let r = score_csv_with(&est, &truth, &ScoreOptions::default()).unwrap();
+        let (r, rep, _) = rec.replay_and_score(&cfg, name);
         println!("gps.speed = {speed} ({}):\n{r}", rep.gps_speed);
         (r, rep.gps_speed)
     };
@@ -270,18 +264,13 @@ fn the_take_off_ground_effect_on_the_baro_is_absorbed() {
     // default's added baro noise near the ground must keep the vertical
     // velocity right through the take-off and landing; without it
     // (ground_effect_std_m = 0) the baro pulls v_D the wrong way.
-    let dir = tempfile::tempdir().unwrap();
-    let tlog = dir.path().join("f.tlog");
-    let truth = dir.path().join("truth.csv");
     let mut sc = Scenario::load("survey").unwrap();
     sc.baro.ground_effect_m = 2.0;
-    record(&sc, Flavour::Px4, &tlog, &truth).unwrap();
+    let rec = recorded(&sc, Flavour::Px4);
     let score = |std_m: f64, name: &str| {
         let mut cfg = Config::embedded_default();
         cfg.baro.ground_effect_std_m = std_m;
-        let est = dir.path().join(name);
-        run_replay(&tlog, &cfg, false, Some(&est), false).unwrap();
-        let r = score_csv_with(&est, &truth, &ScoreOptions::default()).unwrap();
+        let (r, _, _) = rec.replay_and_score(&cfg, name);
         println!("baro.ground_effect_std_m = {std_m}:\n{r}");
         r
     };
