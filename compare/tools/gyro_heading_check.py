@@ -9,7 +9,11 @@ disturbance can reach. Prints the RMS and worst difference of our yaw and of
 the autopilot's yaw against it, and the autopilot's heading resets.
 
     python3 compare/tools/gyro_heading_check.py FLIGHT.tlog OUR_ESTIMATES.csv \
-        --anchor 1094.5 [--ulog source.ulg]
+        --anchor 1094.5 [--ulog source.ulg] [--series 2]
+
+--series STEP also prints, every STEP seconds, both differences and the
+magnetometer field's norm and inclination (tilt-compensated with the
+autopilot's roll and pitch), to see how disturbed the anchor's field was.
 
 Needs pymavlink (and pyulog for --ulog). Not used by the tests.
 """
@@ -31,6 +35,7 @@ def main():
     ap.add_argument("estimates")
     ap.add_argument("--anchor", type=float, required=True, help="boot time, s")
     ap.add_argument("--ulog", help="source ULog: list EKF2 heading resets")
+    ap.add_argument("--series", type=float, help="print the differences every STEP s")
     a = ap.parse_args()
 
     m = mavutil.mavlink_connection(a.tlog)
@@ -42,7 +47,7 @@ def main():
         if msg.get_type() == "ATTITUDE":
             att.append((msg.time_boot_ms / 1e3, math.degrees(msg.yaw), msg.roll, msg.pitch))
         else:
-            imu.append((msg.time_usec / 1e6, msg.ygyro, msg.zgyro))
+            imu.append((msg.time_usec / 1e6, msg.ygyro, msg.zgyro, msg.xmag, msg.ymag, msg.zmag))
     at = [x[0] for x in att]
 
     def att_at(t):
@@ -51,7 +56,7 @@ def main():
     # ψ̇ = (q sin φ + r cos φ) / cos θ
     psi, gyro = 0.0, []
     for i in range(1, len(imu)):
-        t, q, r = imu[i]
+        t, q, r = imu[i][:3]
         _, _, roll, pitch = att_at(t)
         psi += math.degrees((q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)) * (
             t - imu[i - 1][0]
@@ -78,6 +83,32 @@ def main():
     print(f"reference: autopilot yaw at {a.anchor:.2f} s + integrated gyro; from {start:.2f} s")
     print(f"ours      − gyro reference: RMS {rms(d_ours):5.2f}°  worst {max(map(abs, d_ours)):5.2f}°")
     print(f"autopilot − gyro reference: RMS {rms(d_ap):5.2f}°  worst {max(map(abs, d_ap)):5.2f}°")
+    if a.series:
+        it = [x[0] for x in imu]
+        yaw_ours = {round(t, 2): y for t, y in ours}
+        ot = sorted(yaw_ours)
+
+        def field(t):
+            _, _, roll, pitch = att_at(t)
+            mx, my, mz = imu[max(0, bisect.bisect(it, t) - 1)][3:]
+            cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+            hx = mx * cp + my * sr * sp + mz * cr * sp
+            hy = my * cr - mz * sr
+            hz = -mx * sp + my * sr * cp + mz * cr * cp
+            norm = math.sqrt(mx * mx + my * my + mz * mz)
+            return norm, math.degrees(math.atan2(hz, math.hypot(hx, hy)))
+
+        norm, incl = field(a.anchor)
+        print(f"field at the anchor: |m| {norm:.3f} G, inclination {incl:.1f}°")
+        print("   t s   ours−ref  autopilot−ref   |m| G  inclination °")
+        t = start
+        while t <= ours[-1][0]:
+            yaw_ap = att_at(t)[1]
+            j = max(0, bisect.bisect(ot, t) - 1)
+            d_o = wrap(yaw_ours[ot[j]] - ref(t))
+            norm, incl = field(t)
+            print(f"{t:8.1f} {d_o:+9.1f} {wrap(yaw_ap - ref(t)):+13.1f}   {norm:6.3f} {incl:12.1f}")
+            t += a.series
     if a.ulog:
         import pyulog
 

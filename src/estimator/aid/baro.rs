@@ -47,8 +47,8 @@ pub fn baro_measurement(
 /// PX4 cubeorange take-off; that error is added as noise,
 /// `σ = √(noise² + ground_effect_std²)`. (EKF2 uses a one-sided dead zone,
 /// EKF2_GND_EFF_DZ; with a noisy baro and no land detector to end it, a dead
-/// zone biases the height upward, measured on the mock: v_D RMS 0.007 → 0.17
-/// m/s on the air start.)
+/// zone biases the height upward: measured on the mock while trying it (not
+/// kept), v_D RMS 0.007 → 0.17 m/s on the air start.)
 pub fn measurement_sigma_m(o: &BaroOptions, in_ground_effect: bool) -> f64 {
     if in_ground_effect {
         o.noise_m.hypot(o.ground_effect_std_m)
