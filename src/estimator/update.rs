@@ -234,9 +234,11 @@ fn joseph_upper_mirrored<const M: usize>(
 ) {
     let (ks, ss, ws) = (k.as_slice(), s.as_slice(), w.as_slice());
     let ps = p.as_mut_slice();
+    // One scratch column for all j: each step overwrites its 0..=j before
+    // reading it.
+    let mut scratch = [0.0f64; N];
     for j in 0..N {
-        let mut col = [0.0f64; N];
-        let col = &mut col[..=j];
+        let col = &mut scratch[..=j];
         // The symmetric part of the incoming P (symmetric up to the
         // rounding of the covariance propagation).
         for (i, c) in col.iter_mut().enumerate() {
@@ -250,8 +252,10 @@ fn joseph_upper_mirrored<const M: usize>(
                 *c += wi * kj - ki * sj;
             }
         }
-        ps[j * N..j * N + j + 1].copy_from_slice(col);
+        // Column j and row j in one pass (a slice copy here is a libc
+        // memcpy call per column, for 1–25 values).
         for (i, &c) in col.iter().enumerate() {
+            ps[j * N + i] = c;
             ps[i * N + j] = c;
         }
     }
