@@ -51,9 +51,32 @@ fn replay_survey_no_csv(b: Bencher) {
         });
 }
 
-/// Replay writing the estimates CSV (one row per IMU sample).
+/// Replay writing the estimates CSV (one row per IMU sample) to a new file,
+/// as `mavnav replay FLIGHT.tlog --out estimates.csv` does on a first run.
+/// The previous iteration's file is removed outside the timed part.
 #[divan::bench(sample_count = 10)]
 fn replay_survey_with_csv(b: Bencher) {
+    let f = flight();
+    let cfg = Config::embedded_default();
+    let out = f._dir.path().join("est.csv");
+    b.counter(divan::counter::ItemsCount::new(f.imu_samples))
+        .with_inputs(|| {
+            let _ = std::fs::remove_file(&out);
+        })
+        .bench_local_values(|()| {
+            black_box(
+                run_replay(&f.tlog, &cfg, false, Some(&out), false)
+                    .unwrap()
+                    .estimates,
+            )
+        });
+}
+
+/// The same, overwriting the previous iteration's CSV: on ext4 truncating a
+/// file that has data and rewriting it starts its writeback at close
+/// (`auto_da_alloc`), which this figure includes.
+#[divan::bench(sample_count = 10)]
+fn replay_survey_with_csv_overwrite(b: Bencher) {
     let f = flight();
     let cfg = Config::embedded_default();
     let out = f._dir.path().join("est.csv");

@@ -32,6 +32,7 @@ pub struct EstimatesCsv<W: Write> {
     rows: u64,
     buf: Vec<u8>,
     len: usize,
+    memo: Memos,
 }
 
 /// A cursor formatting cells into a byte slice with room for a whole row.
@@ -95,14 +96,43 @@ impl Cells<'_> {
     /// out-of-range values (never produced by the estimator).
     #[inline(always)]
     fn fixed<const D: usize>(&mut self, v: f64) {
-        let x = v * POW10_F64[D];
-        // |x| ≥ 2^53 is an integer, so testing before rounding is the same
-        // as after.
-        if !x.is_finite() || x.abs() >= 9.0e18 {
+        match scaled::<D>(v) {
+            Some(n) => self.scaled_int::<D>(n),
+            None => self.bytes(b"nan"),
+        }
+    }
+
+    /// [`Cells::fixed`] for a cell whose value seldom changes from one row
+    /// to the next (biases change only at updates, σ only when `P` is
+    /// propagated or updated: 75–95 % of rows repeat them): when the
+    /// rounded value is the one `memo` holds, its text is copied instead of
+    /// formatted again. The bytes are the same either way.
+    #[inline(always)]
+    fn fixed_memo<const D: usize>(&mut self, v: f64, memo: &mut CellMemo) {
+        let Some(n) = scaled::<D>(v) else {
             self.bytes(b"nan");
             return;
+        };
+        if memo.len > 0 && memo.n == n {
+            let len = usize::from(memo.len);
+            self.b[self.pos..self.pos + MEMO_TEXT].copy_from_slice(&memo.text);
+            self.pos += len;
+            return;
         }
-        let n = round_half_away(x);
+        let start = self.pos;
+        self.scaled_int::<D>(n);
+        let len = self.pos - start;
+        // The row buffer has room past the cell; a text longer than the
+        // memo (never with these columns) is just not kept.
+        memo.len = if len <= MEMO_TEXT { len as u8 } else { 0 };
+        memo.n = n;
+        memo.text.copy_from_slice(&self.b[start..start + MEMO_TEXT]);
+    }
+
+    /// The scaled, rounded value `n` = round(v · 10^D) written as `n / 10^D`
+    /// with exactly `D` decimals.
+    #[inline(always)]
+    fn scaled_int<const D: usize>(&mut self, n: i64) {
         // The sign written unconditionally, kept only when negative (no
         // branch to mispredict on values that hover around zero).
         self.b[self.pos] = b'-';
@@ -169,7 +199,51 @@ impl Cells<'_> {
         self.fixed::<D>(v);
         self.byte(b',');
     }
+
+    /// A memoized fixed-point cell ([`Cells::fixed_memo`]) and its comma.
+    #[inline(always)]
+    fn cell_memo<const D: usize>(&mut self, v: f64, memo: &mut CellMemo) {
+        self.fixed_memo::<D>(v, memo);
+        self.byte(b',');
+    }
 }
+
+/// `round(v · 10^D)` (half away from zero), `None` for non-finite or
+/// out-of-range values.
+#[inline(always)]
+fn scaled<const D: usize>(v: f64) -> Option<i64> {
+    let x = v * POW10_F64[D];
+    // |x| ≥ 2^53 is an integer, so testing before rounding is the same
+    // as after.
+    if !x.is_finite() || x.abs() >= 9.0e18 {
+        return None;
+    }
+    Some(round_half_away(x))
+}
+
+/// Bytes of cell text a [`CellMemo`] keeps (sign, 16 digits, point: 18).
+const MEMO_TEXT: usize = 24;
+
+/// The last text written for one column: its scaled value and bytes.
+#[derive(Debug, Clone, Copy)]
+struct CellMemo {
+    n: i64,
+    /// 0: nothing kept.
+    len: u8,
+    text: [u8; MEMO_TEXT],
+}
+
+impl CellMemo {
+    const EMPTY: CellMemo = CellMemo {
+        n: 0,
+        len: 0,
+        text: [0; MEMO_TEXT],
+    };
+}
+
+/// The memoized columns, in groups of three: gyro bias, accelerometer
+/// bias, position σ, velocity σ, attitude σ.
+type Memos = [[CellMemo; 3]; 5];
 
 /// b'0' in each of 16 (8) bytes.
 const ASCII_ZEROS: u128 = 0x3030_3030_3030_3030_3030_3030_3030_3030;
@@ -242,6 +316,7 @@ impl<W: Write> EstimatesCsv<W> {
             rows: 0,
             buf: vec![0; OUT_CAPACITY + MAX_ROW],
             len: 0,
+            memo: [[CellMemo::EMPTY; 3]; 5],
         })
     }
 
@@ -287,24 +362,25 @@ impl<W: Write> EstimatesCsv<W> {
         for a in [r, p, y] {
             b.cell::<4>(a.to_degrees());
         }
-        for k in 0..3 {
-            b.cell::<7>(e.gyro_bias_radps[k]);
+        let [gb, ab, ps, vs, atts] = &mut self.memo;
+        for (v, m) in e.gyro_bias_radps.iter().zip(gb) {
+            b.cell_memo::<7>(*v, m);
         }
-        for k in 0..3 {
-            b.cell::<5>(e.accel_bias_mps2[k]);
+        for (v, m) in e.accel_bias_mps2.iter().zip(ab) {
+            b.cell_memo::<5>(*v, m);
         }
         if e.pos_ned_m.is_some() {
-            for k in 0..3 {
-                b.cell::<4>(e.pos_std_ned_m[k]);
+            for (v, m) in e.pos_std_ned_m.iter().zip(ps) {
+                b.cell_memo::<4>(*v, m);
             }
         } else {
             b.bytes(b",,,");
         }
-        for k in 0..3 {
-            b.cell::<4>(e.vel_std_ned_mps[k]);
+        for (v, m) in e.vel_std_ned_mps.iter().zip(vs) {
+            b.cell_memo::<4>(*v, m);
         }
-        for k in 0..3 {
-            b.cell::<4>(e.att_std_rpy_rad[k].to_degrees());
+        for (v, m) in e.att_std_rpy_rad.iter().zip(atts) {
+            b.cell_memo::<4>(v.to_degrees(), m);
         }
         b.uint(u64::from(e.reset_counter));
         b.byte(b'\n');
@@ -410,6 +486,58 @@ mod tests {
         ] {
             for d in 0..10 {
                 assert_eq!(fx(v, d), reference(v, d), "{v:e} with {d} decimals");
+            }
+        }
+    }
+
+    #[test]
+    fn memoized_cells_write_the_same_text_as_formatting_each_time() {
+        // Runs of repeated values, values that round to the memo's text,
+        // sign changes, long values and non-finite ones, in sequence.
+        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut memo4 = CellMemo::EMPTY;
+        let mut memo7 = CellMemo::EMPTY;
+        let mut v = 0.0f64;
+        for i in 0..50_000u32 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            match s % 8 {
+                0 => v = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5,
+                1 => v += 1e-9,
+                2 => v = -v,
+                3 => v *= 1e6,
+                4 => v = f64::NAN,
+                5 => v = 1e17 * v.signum(),
+                _ => {} // repeat
+            }
+            if !v.is_finite() && s % 8 != 4 {
+                v = 0.25;
+            }
+            for (d, memo) in [(4usize, &mut memo4), (7, &mut memo7)] {
+                let mut plain = [0u8; 64];
+                let mut memoized = [0u8; 64];
+                let mut a = Cells {
+                    b: &mut plain,
+                    pos: 0,
+                };
+                let mut b = Cells {
+                    b: &mut memoized,
+                    pos: 0,
+                };
+                if d == 4 {
+                    a.cell::<4>(v);
+                    b.cell_memo::<4>(v, memo);
+                } else {
+                    a.cell::<7>(v);
+                    b.cell_memo::<7>(v, memo);
+                }
+                let (na, nb) = (a.pos, b.pos);
+                assert_eq!(
+                    &plain[..na],
+                    &memoized[..nb],
+                    "step {i}: {v:e}, {d} decimals"
+                );
             }
         }
     }
