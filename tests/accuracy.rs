@@ -113,11 +113,15 @@ fn replay_is_deterministic_to_the_byte() {
 
 #[test]
 fn every_scripted_fault_gets_the_expected_response() {
-    // survey_faults: GPS outage 100–130 s, GPS jump 150–155 s, baro spikes
+    // survey_faults (scenario time): GPS outage 100–130 s, GPS jump 150–155 s, baro spikes
     // 160–170 s, magnetic disturbance 175–185 s, IMU dropout 190–190.5 s,
     // accelerometer clipping 195–200 s, reboot at 205 s, then packet loss,
     // duplication, reordering and delay jitter on the link.
-    let rec = recorded(&Scenario::load("survey_faults").unwrap(), Flavour::Px4);
+    let sc = Scenario::load("survey_faults").unwrap();
+    let rec = recorded(&sc, Flavour::Px4);
+    // Fault windows are scenario time; the estimates are stamped with the
+    // autopilot's boot time, which reads `boot_time_at_start_s` at the start.
+    let boot_us = |scenario_s: f64| ((sc.location.boot_time_at_start_s + scenario_s) * 1e6) as u64;
     let (tlog, truth) = (&rec.tlog, &rec.truth);
     let est = rec.dir.path().join("est.csv");
     let cfg = Config::embedded_default();
@@ -133,13 +137,14 @@ fn every_scripted_fault_gets_the_expected_response() {
     assert!(aid("baro").rejected > 0, "{:?}", aid("baro"));
     // Link duplicates and reordering are absorbed by the reorder buffer.
     assert!(rep.summary.timeline.duplicates.iter().sum::<u64>() > 0);
-    // Outage bridged: during 100–130 s the position stays within 5 m and inside 3σ.
+    // Outage bridged: during the outage (100–130 s of the scenario) the
+    // position stays within 5 m and inside 3σ.
     let outage = score_csv_with(
         &est,
         truth,
         &ScoreOptions {
-            from_time_usec: Some(100_000_000),
-            to_time_usec: Some(130_000_000),
+            from_time_usec: Some(boot_us(100.0)),
+            to_time_usec: Some(boot_us(130.0)),
         },
     )
     .unwrap();
@@ -150,13 +155,14 @@ fn every_scripted_fault_gets_the_expected_response() {
         "{}",
         outage.within_3sigma_pos_h
     );
-    // The glitch window: the position did not follow the 25 m jump.
+    // The glitch window (150–155 s and a second after): the position did
+    // not follow the 25 m jump.
     let glitch = score_csv_with(
         &est,
         truth,
         &ScoreOptions {
-            from_time_usec: Some(150_000_000),
-            to_time_usec: Some(156_000_000),
+            from_time_usec: Some(boot_us(150.0)),
+            to_time_usec: Some(boot_us(156.0)),
         },
     )
     .unwrap();
