@@ -587,8 +587,8 @@ impl std::fmt::Display for LiveReport {
         )?;
         writeln!(
             f,
-            "  autopilot reboots {}; estimator resets {}",
-            self.reboots, self.resets
+            "  autopilot reboots {}; estimator resets {}; GPS resets {}",
+            self.reboots, self.resets, self.gps_resets
         )?;
         writeln!(f, "  fusion seen: {}", self.fusion)
     }

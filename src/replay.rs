@@ -225,6 +225,11 @@ impl fmt::Display for ReplayReport {
             "  resets              {} (autopilot reboots seen: {})",
             self.resets, self.reboots
         )?;
+        writeln!(
+            f,
+            "  GPS resets          {} (position reset to GPS after rejecting it for gps.reset_after_s)",
+            self.gps_resets
+        )?;
         if !self.unobservable.is_empty() {
             writeln!(
                 f,

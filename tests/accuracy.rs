@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use mavnav::config::Config;
 use mavnav::replay::{ReplayReport, run_replay};
+use mavnav_sitl::faults::Fault;
 use mavnav_sitl::{Flavour, Scenario, ScoreOptions, ScoreReport, record, score_csv_with};
 
 /// A scenario recorded to a tlog and its truth in a temporary directory.
@@ -293,4 +294,44 @@ fn the_take_off_ground_effect_on_the_baro_is_absorbed() {
         on.vel_vert_rms_mps,
         off.vel_vert_rms_mps
     );
+}
+
+#[test]
+fn a_gps_jump_held_longer_than_reset_after_s_resets_to_gps_and_is_counted() {
+    // The survey with its GPS jumping 25 m for 20 s (scenario 100–120 s):
+    // rejected by the gate at first, then, after `gps.reset_after_s` (7 s)
+    // of rejections, the position is reset to the GPS (counted and shown in
+    // the summary); when the jump ends, the same again back to the truth.
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.faults.push(Fault::GpsJump {
+        start_s: 100.0,
+        end_s: 120.0,
+        offset_ned_m: [25.0, -10.0, 0.0],
+    });
+    let rec = recorded(&sc, Flavour::Px4);
+    let cfg = Config::embedded_default();
+    let (_, rep, est) = rec.replay_and_score(&cfg, "est.csv");
+    println!("{rep}");
+    assert!(
+        (1..=3).contains(&rep.gps_resets),
+        "GPS resets {}",
+        rep.gps_resets
+    );
+    assert!(
+        rep.to_string()
+            .contains(&format!("GPS resets          {}", rep.gps_resets)),
+        "{rep}"
+    );
+    // Back on the truth 20 s after the jump ended.
+    let boot_us = |scenario_s: f64| ((sc.location.boot_time_at_start_s + scenario_s) * 1e6) as u64;
+    let after = score_csv_with(
+        &est,
+        &rec.truth,
+        &ScoreOptions {
+            from_time_usec: Some(boot_us(140.0)),
+            to_time_usec: Some(boot_us(200.0)),
+        },
+    )
+    .unwrap();
+    assert!(after.pos_h_max_m < 3.0, "{after}");
 }
