@@ -370,6 +370,14 @@ mod tests {
         let z = Vector3::new(1.0, 2.0, 3.0);
         let m = gps_position_measurement(&z, &predict_gps_position(&x.pos_ned_m, &x), 1.0, 2.0);
         check(&x, |x| predict_gps_position(&x.pos_ned_m, x), &m.h, 1e-6);
+        let m =
+            gps_horizontal_position_measurement(&z, &predict_gps_position(&x.pos_ned_m, &x), 1.0);
+        check(
+            &x,
+            |x| predict_gps_position(&x.pos_ned_m, x).xy(),
+            &m.h,
+            1e-6,
+        );
         let m = gps_velocity_measurement(&Vector2::new(1.0, 2.0), &x.vel_ned_mps, 0.3);
         check(
             &x,
