@@ -3,7 +3,7 @@
 //! decoder and of the mock autopilot.
 
 use mavnav::config::Config;
-use mavnav::estimator::{Estimate, Estimator, NavMode};
+use mavnav::estimator::{Estimate, Estimator, NavMode, ResetReason};
 use mavnav::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -193,6 +193,47 @@ fn nan_inputs_are_counted_and_the_estimate_stays_finite() {
         assert!(e.q_nb.coords.iter().all(|v| v.is_finite()));
         assert!(e.vel_ned_mps.iter().all(|v| v.is_finite()));
         assert!(e.pos_std_ned_m.iter().all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn a_state_driven_to_infinity_resets_with_its_reason_and_nothing_non_finite_leaves() {
+    // Finite but absurd IMU readings (1e306 m/s², 1e300 rad/s: past every
+    // input check, which only rejects NaN and ±∞) overflow the state and
+    // the covariance within a few steps; the guard must reset, say why,
+    // and no estimate may carry a non-finite number.
+    let mut samples = static_stream(&zurich_static(), 12.0, 11);
+    let mut hit = 0;
+    for s in samples.iter_mut() {
+        if let Sample::Imu(i) = s
+            && (9_000_000..9_050_000).contains(&i.time_us)
+        {
+            i.accel_mps2 = Vector3::new(1e306, -1e306, 1e306);
+            i.gyro_radps = Vector3::new(1e300, 0.0, -1e300);
+            hit += 1;
+        }
+    }
+    assert!(hit >= 5);
+    let (est, out) = run(&samples);
+    assert!(est.counters.resets >= 1, "resets {}", est.counters.resets);
+    assert_eq!(est.last_reset(), Some(ResetReason::NonFinite));
+    assert!(!out.is_empty());
+    for e in &out {
+        let cells = e
+            .q_nb
+            .coords
+            .iter()
+            .chain(e.vel_ned_mps.iter())
+            .chain(e.gyro_bias_radps.iter())
+            .chain(e.accel_bias_mps2.iter())
+            .chain(e.pos_std_ned_m.iter())
+            .chain(e.vel_std_ned_mps.iter())
+            .chain(e.att_std_rpy_rad.iter())
+            .chain(e.gyro_bias_std_radps.iter())
+            .chain(e.cov_att_vel_pos.iter());
+        for v in cells {
+            assert!(v.is_finite(), "non-finite in the estimate at {}", e.time_us);
+        }
     }
 }
 

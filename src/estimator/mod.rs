@@ -313,7 +313,12 @@ impl Estimator {
     /// Cheap check on every IMU sample (nominal state and variances); the
     /// full covariance is checked by the update routine after every fusion.
     fn guard_finite(&mut self) {
-        let diag_ok = (0..N).all(|i| self.core.p[(i, i)].is_finite());
+        // A variance must be finite and not negative (every update floors
+        // the diagonal at ≥ 0; a negative one means P lost its structure).
+        let diag_ok = (0..N).all(|i| {
+            let v = self.core.p[(i, i)];
+            v.is_finite() && v >= 0.0
+        });
         if !(self.core.x.is_finite() && diag_ok) {
             self.reset(ResetReason::NonFinite);
         }
@@ -960,9 +965,9 @@ impl Estimator {
         };
         let diag_sqrt = |i: usize| {
             Vector3::new(
-                p[(i, i)].sqrt(),
-                p[(i + 1, i + 1)].sqrt(),
-                p[(i + 2, i + 2)].sqrt(),
+                p[(i, i)].max(0.0).sqrt(),
+                p[(i + 1, i + 1)].max(0.0).sqrt(),
+                p[(i + 2, i + 2)].max(0.0).sqrt(),
             )
         };
         Estimate {
