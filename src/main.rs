@@ -175,6 +175,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             println!("observability of the linearized error model with the configured sensors");
             print!("{}", analyze_configured(&o, Condition::AtRest));
             print!("{}", analyze_configured(&o, Condition::InMotion));
+            print!("{}", analyze_configured(&o, Condition::Flight));
             Ok(())
         }
         Command::Run {

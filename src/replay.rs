@@ -233,7 +233,7 @@ impl fmt::Display for ReplayReport {
         if !self.unobservable.is_empty() {
             writeln!(
                 f,
-                "  not observable (frozen where not navigation states): {}",
+                "  not observable (frozen but attitude, velocity, position): {}",
                 self.unobservable.join(", ")
             )?;
         }

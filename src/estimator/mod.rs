@@ -54,8 +54,8 @@ use self::magfield::{EarthField, parse_date, wmm_field};
 use self::predict::{Discretization, ProcessNoise};
 use self::rest::{RestDetector, RestThresholds, WindowStats};
 use self::state::{
-    ATT, BA, BBARO, BG, CORE, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask,
-    VEL, nav_block, yaw_cos_sin,
+    ATT, BA, BBARO, BG, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask, VEL,
+    nav_block, yaw_cos_sin,
 };
 use self::update::AidStatus;
 use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
@@ -143,11 +143,16 @@ pub struct Estimator {
 impl Estimator {
     pub fn new(opts: &EstimatorOptions) -> Estimator {
         let static_mask = configured_mask(opts);
-        let unobservable = observability::unobservable_in_motion(opts);
+        let unobservable = observability::unobservable_over_a_flight(opts);
         let mut mask = static_mask;
+        // Attitude, velocity and position are the output and are propagated
+        // whatever their observability; every other state found unobservable
+        // (the biases, the field, the GPS error) is frozen: kept in P as a
+        // consider state, never corrected (notes §II: a state the sensors do
+        // not make observable must not be estimated).
         for name in &unobservable {
             if let Some(i) = STATE_NAMES.iter().position(|n| n == name)
-                && i >= CORE
+                && i >= BG
             {
                 mask.0[i] = false;
             }
@@ -155,7 +160,7 @@ impl Estimator {
         if !unobservable.is_empty() {
             warn!(
                 states = ?unobservable,
-                "not observable with the configured sensors; the non-navigation ones are frozen"
+                "not observable with the configured sensors; all but attitude, velocity and position are frozen"
             );
         }
         let model_date = parse_date(&opts.mag.model_date)

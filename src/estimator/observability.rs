@@ -9,19 +9,19 @@
 //! the null space.
 //!
 //! `mavnav check` prints this analysis for the configured sensors, at rest
-//! and in motion; `run`/`replay` freeze the non-navigation states found
-//! unobservable in motion.
+//! in motion and over a whole flight; `run`/`replay` freeze the states other
+//! than attitude, velocity and position found unobservable over a flight.
 
 use nalgebra::{DMatrix, Matrix3, UnitQuaternion, Vector3};
 
 use super::aid::baro::baro_measurement;
 use super::aid::gps::{gps_position_measurement, gps_velocity_measurement};
-use super::aid::mag::mag_3d_measurement;
+use super::aid::mag::{mag_3d_measurement, mag_heading_measurement};
 use super::aid::tilt::tilt_measurement;
 use super::aid::zero_velocity::{zero_rate_measurement, zero_velocity_measurement};
 use super::options::EstimatorOptions;
 use super::predict::{CovAccumulator, core_a};
-use super::state::{BA, BBARO, CORE, GPS_ERR, MAG_B, MAG_N, N, Nominal, STATE_NAMES};
+use super::state::{BA, BBARO, BG, CORE, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, VEL};
 
 /// Result of one analysis.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,8 +34,20 @@ pub struct Observability {
     pub null_space: Vec<Vec<f64>>,
 }
 
-/// Analyse a sequence of segments `(Φ_k, H_k)`.
+/// Analyse a sequence of segments `(Φ_k, H_k)`, every state on the same scale.
 pub fn analyze(segments: &[(DMatrix<f64>, DMatrix<f64>)]) -> Observability {
+    let n = segments[0].0.nrows();
+    analyze_scaled(segments, &vec![1.0; n])
+}
+
+/// Analyse with each state measured in units of `scales[i]` (its typical
+/// uncertainty): the model is that of `x̃ = D⁻¹ x`, `D = diag(scales)`, whose
+/// observability matrix is `O D`. The rank does not change; the null-space
+/// weights that name the unobservable states become comparable across units
+/// (rad, m, gauss): the yaw / earth-field direction combination, for one,
+/// is mostly field in rad-and-gauss units (0.2 G per rad) but an even mix
+/// in units of the two states' uncertainties.
+pub fn analyze_scaled(segments: &[(DMatrix<f64>, DMatrix<f64>)], scales: &[f64]) -> Observability {
     let n = segments[0].0.nrows();
     let mut rows: Vec<DMatrix<f64>> = Vec::new();
     let mut psi = DMatrix::<f64>::identity(n, n);
@@ -53,6 +65,9 @@ pub fn analyze(segments: &[(DMatrix<f64>, DMatrix<f64>)]) -> Observability {
     for r in rows {
         o.view_mut((r0, 0), (r.nrows(), n)).copy_from(&r);
         r0 += r.nrows();
+    }
+    for (j, sc) in scales.iter().enumerate() {
+        o.column_mut(j).scale_mut(*sc);
     }
     // Normalize rows so that growing powers of Φ do not swamp the rank test.
     for mut row in o.row_iter_mut() {
@@ -73,10 +88,6 @@ pub fn analyze(segments: &[(DMatrix<f64>, DMatrix<f64>)]) -> Observability {
         } else {
             null_space.push(v_t.row(i).iter().cloned().collect::<Vec<f64>>());
         }
-    }
-    // SVD of a tall matrix returns min(rows, n) singular values.
-    for extra in svd.singular_values.len()..n {
-        let _ = extra;
     }
     let mut unobservable = Vec::new();
     for i in 0..n {
@@ -116,6 +127,9 @@ pub fn baro_inertial_example(with_baro_bias: bool) -> Observability {
 pub enum Condition {
     AtRest,
     InMotion,
+    /// A whole flight: at rest, in motion, then at rest at another heading
+    /// (the rest updates at both ends). What `run`/`replay` freeze by.
+    Flight,
 }
 
 /// One line of the report for the configured filter.
@@ -135,6 +149,32 @@ fn state_at(roll: f64, pitch: f64, yaw: f64) -> Nominal {
     }
 }
 
+/// The scale each state is analysed in: its typical uncertainty, from the
+/// configuration where it says (turn-on biases by the 3σ rule, the initial
+/// baro-bias and magnetic σ, the GPS error σ), else a round figure (attitude
+/// 0.1 rad, the alignment's yaw limit; velocity and position the GPS's
+/// default accuracies).
+fn typical_uncertainty(o: &EstimatorOptions) -> [f64; N] {
+    let mut s = [1.0; N];
+    for (i, v) in s.iter_mut().enumerate() {
+        *v = match i {
+            _ if i < VEL => 0.1,
+            _ if i < POS => o.gps.default_vel_acc_mps,
+            _ if i < BG => o.gps.default_h_acc_m,
+            _ if i < BA => o.imu.gyro_turn_on_bias_max / 3.0,
+            _ if i < BBARO => o.imu.accel_turn_on_bias_max / 3.0,
+            BBARO => o.baro.initial_bias_std_m,
+            _ if i < MAG_B => o.mag.initial_earth_field_std_gauss,
+            _ if i < GPS_ERR => o.mag.initial_bias_std_gauss,
+            _ => o.gps.correlated_error_std_m,
+        };
+        if !(v.is_finite() && *v > 0.0) {
+            *v = 1.0;
+        }
+    }
+    s
+}
+
 /// Analyse the full error model with the sensors the options enable.
 pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> ConfiguredReport {
     // States kept: drop the ones the configuration freezes or disables.
@@ -145,24 +185,33 @@ pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> Configu
     if !o.baro.enabled {
         keep.retain(|&i| i != BBARO);
     }
-    if !o.mag.enabled {
+    // Heading-only fusion never estimates the earth field or the body bias.
+    let heading_only = o.mag.fusion == "heading";
+    if !o.mag.enabled || heading_only {
         keep.retain(|i| !(MAG_N..MAG_B + 3).contains(i));
     }
     let g = 9.81;
     let gravity = Vector3::new(0.0, 0.0, g);
-    // (roll, pitch, yaw, NED acceleration) per segment.
-    let poses: Vec<(f64, f64, f64, Vector3<f64>)> = match condition {
-        Condition::AtRest => vec![(0.02, -0.01, 0.5, Vector3::zeros())],
-        Condition::InMotion => vec![
-            (0.1, -0.05, 0.3, Vector3::new(1.0, 0.0, 0.0)),
-            (-0.15, 0.1, 1.9, Vector3::new(0.0, -1.5, 0.3)),
-            (0.05, 0.2, -2.4, Vector3::new(-1.0, 1.0, -0.5)),
-            (0.2, -0.1, -0.9, Vector3::new(0.5, 0.8, 0.0)),
-        ],
+    // (roll, pitch, yaw, NED acceleration, at rest) per segment.
+    let rest_start = (0.02, -0.01, 0.5, Vector3::zeros(), true);
+    let motion = [
+        (0.1, -0.05, 0.3, Vector3::new(1.0, 0.0, 0.0), false),
+        (-0.15, 0.1, 1.9, Vector3::new(0.0, -1.5, 0.3), false),
+        (0.05, 0.2, -2.4, Vector3::new(-1.0, 1.0, -0.5), false),
+        (0.2, -0.1, -0.9, Vector3::new(0.5, 0.8, 0.0), false),
+    ];
+    let rest_end = (-0.01, 0.03, -2.0, Vector3::zeros(), true);
+    let poses: Vec<(f64, f64, f64, Vector3<f64>, bool)> = match condition {
+        Condition::AtRest => vec![rest_start],
+        Condition::InMotion => motion.to_vec(),
+        Condition::Flight => std::iter::once(rest_start)
+            .chain(motion)
+            .chain(std::iter::once(rest_end))
+            .collect(),
     };
     let dt = 0.5;
     let mut segments = Vec::new();
-    for (roll, pitch, yaw, acc_n) in poses {
+    for (roll, pitch, yaw, acc_n, at_rest) in poses {
         let x = state_at(roll, pitch, yaw);
         let r: Matrix3<f64> = x.q_nb.to_rotation_matrix().into_inner();
         let f_n = acc_n - gravity;
@@ -200,10 +249,16 @@ pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> Configu
             push(&|r, c| m.h[(r, c)], 1);
         }
         if o.mag.enabled {
-            let m = mag_3d_measurement(&Vector3::zeros(), &x, 1.0);
-            push(&|r, c| m.h[(r, c)], 3);
+            if heading_only {
+                let m_b = x.q_nb.inverse() * x.mag_earth_ned_gauss;
+                let m = mag_heading_measurement(&m_b, &x, 0.0, 1.0);
+                push(&|r, c| m.h[(r, c)], 1);
+            } else {
+                let m = mag_3d_measurement(&Vector3::zeros(), &x, 1.0);
+                push(&|r, c| m.h[(r, c)], 3);
+            }
         }
-        if condition == Condition::AtRest {
+        if at_rest {
             if o.zupt.enabled {
                 let m = zero_velocity_measurement(&x, 1.0);
                 push(&|r, c| m.h[(r, c)], 3);
@@ -222,7 +277,9 @@ pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> Configu
         });
         segments.push((phi, h));
     }
-    let res = analyze(&segments);
+    let scale = typical_uncertainty(o);
+    let scales: Vec<f64> = keep.iter().map(|&i| scale[i]).collect();
+    let res = analyze_scaled(&segments, &scales);
     ConfiguredReport {
         condition,
         analysed_states: keep.iter().map(|&i| STATE_NAMES[i]).collect(),
@@ -240,11 +297,24 @@ pub fn unobservable_in_motion(o: &EstimatorOptions) -> Vec<&'static str> {
     analyze_configured(o, Condition::InMotion).unobservable
 }
 
+/// The states unobservable over a whole flight (rest, motion, rest at
+/// another heading) with the configured sensors: what `run`/`replay`
+/// freeze. Motion alone is too strict a test: without GPS the horizontal
+/// accelerometer biases are not observable in flight but are from two rests
+/// at different headings (measured on the mock survey with GPS off: freezing
+/// them by the in-motion test gave tilt 0.37° against 0.23°).
+pub fn unobservable_over_a_flight(o: &EstimatorOptions) -> Vec<&'static str> {
+    analyze_configured(o, Condition::Flight).unobservable
+}
+
 impl std::fmt::Display for ConfiguredReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let cond = match self.condition {
             Condition::AtRest => "at rest",
             Condition::InMotion => "in motion",
+            Condition::Flight => {
+                "over a flight (rest, motion, rest at another heading; frozen in run/replay)"
+            }
         };
         writeln!(
             f,
@@ -263,6 +333,70 @@ impl std::fmt::Display for ConfiguredReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn options(edit: impl FnOnce(&mut crate::config::Config)) -> EstimatorOptions {
+        let mut c = crate::config::Config::embedded_default();
+        edit(&mut c);
+        c.estimator_options()
+    }
+
+    #[test]
+    fn the_default_sensors_make_every_state_observable_in_motion_and_over_a_flight() {
+        let o = options(|_| {});
+        assert!(
+            analyze_configured(&o, Condition::InMotion)
+                .unobservable
+                .is_empty()
+        );
+        assert!(
+            analyze_configured(&o, Condition::Flight)
+                .unobservable
+                .is_empty()
+        );
+        // At rest: heading, the horizontal accelerometer biases (against
+        // tilt) and the magnetic states are not.
+        let rest = analyze_configured(&o, Condition::AtRest).unobservable;
+        for name in ["att_d", "accel_bias_x", "accel_bias_y", "mag_bias_x"] {
+            assert!(rest.contains(&name), "{rest:?}");
+        }
+    }
+
+    #[test]
+    fn without_gps_the_baro_bias_is_unobservable_over_a_flight_and_frozen() {
+        let o = options(|c| c.gps.enabled = false);
+        let flight = unobservable_over_a_flight(&o);
+        assert!(flight.contains(&"baro_bias"), "{flight:?}");
+        // Two rests at different headings separate the horizontal
+        // accelerometer biases from tilt, which motion alone does not.
+        assert!(!flight.contains(&"accel_bias_x"), "{flight:?}");
+        let motion = unobservable_in_motion(&o);
+        assert!(motion.contains(&"accel_bias_x"), "{motion:?}");
+        // In units of each state's uncertainty, the heading / earth-field
+        // direction combination names both (in rad and gauss only the
+        // heading carried weight).
+        assert!(
+            motion.contains(&"att_d") && motion.contains(&"mag_earth_e"),
+            "{motion:?}"
+        );
+        let est = crate::estimator::Estimator::new(&o);
+        assert!(est.unobservable_states().contains(&"baro_bias"));
+    }
+
+    #[test]
+    fn heading_only_fusion_is_analysed_with_its_own_model() {
+        let o = options(|c| c.mag.fusion = "heading".into());
+        let r = analyze_configured(&o, Condition::InMotion);
+        // No earth-field or body-bias states (never estimated that way) …
+        assert!(!r.analysed_states.iter().any(|n| n.starts_with("mag_")));
+        // … and the heading measurement makes yaw observable even at rest.
+        assert!(r.unobservable.is_empty(), "{:?}", r.unobservable);
+        let rest = analyze_configured(&o, Condition::AtRest);
+        assert!(
+            !rest.unobservable.contains(&"att_d"),
+            "{:?}",
+            rest.unobservable
+        );
+    }
 
     #[test]
     fn notes_baro_inertial_example_needs_the_bias_dropped() {
