@@ -221,9 +221,15 @@ impl Estimator {
         self.last_reset
     }
 
-    /// States found unobservable for the configured sensors (in motion).
+    /// States found unobservable for the configured sensors (over a flight).
     pub fn unobservable_states(&self) -> &[&'static str] {
         &self.unobservable
+    }
+
+    /// Which states are estimated (true) or frozen, by configuration and
+    /// observability (before any update freezes more for itself).
+    pub fn static_mask(&self) -> StateMask {
+        self.core.static_mask
     }
 
     /// The aiding sources' status records.
@@ -1020,11 +1026,14 @@ fn configured_mask(o: &EstimatorOptions) -> StateMask {
     if !o.imu.estimate_accel_bias {
         m.set_block(BA, 3, false);
     }
-    if !o.baro.enabled {
+    if !(o.baro.enabled && o.baro.estimate_bias) {
         m.set_block(BBARO, 1, false);
     }
-    if !o.mag.enabled {
-        m.set_block(MAG_N, 6, false);
+    if !(o.mag.enabled && o.mag.estimate_earth_field) {
+        m.set_block(MAG_N, 3, false);
+    }
+    if !(o.mag.enabled && o.mag.estimate_bias) {
+        m.set_block(MAG_B, 3, false);
     }
     if !o.gps.enabled || o.gps.correlated_error_consider {
         m.set_block(GPS_ERR, 3, false);

@@ -182,8 +182,14 @@ pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> Configu
     if !o.imu.estimate_accel_bias {
         keep.retain(|i| !(BA..BA + 3).contains(i));
     }
-    if !o.baro.enabled {
+    if !(o.baro.enabled && o.baro.estimate_bias) {
         keep.retain(|&i| i != BBARO);
+    }
+    if !o.mag.estimate_earth_field {
+        keep.retain(|i| !(MAG_N..MAG_N + 3).contains(i));
+    }
+    if !o.mag.estimate_bias {
+        keep.retain(|i| !(MAG_B..MAG_B + 3).contains(i));
     }
     // Heading-only fusion never estimates the earth field or the body bias.
     let heading_only = o.mag.fusion == "heading";
@@ -380,6 +386,45 @@ mod tests {
         );
         let est = crate::estimator::Estimator::new(&o);
         assert!(est.unobservable_states().contains(&"baro_bias"));
+    }
+
+    #[test]
+    fn the_full_model_repeats_the_notes_baro_inertial_example() {
+        // No GPS: the baro bias and the height cannot be told apart …
+        let o = options(|c| c.gps.enabled = false);
+        let flight = unobservable_over_a_flight(&o);
+        assert!(
+            flight.contains(&"baro_bias") && flight.contains(&"pos_d"),
+            "{flight:?}"
+        );
+        // … without the bias state the height is observable (§II.3).
+        let o = options(|c| {
+            c.gps.enabled = false;
+            c.baro.estimate_bias = false;
+        });
+        let r = analyze_configured(&o, Condition::Flight);
+        assert!(!r.analysed_states.contains(&"baro_bias"));
+        assert!(!r.unobservable.contains(&"pos_d"), "{:?}", r.unobservable);
+    }
+
+    #[test]
+    fn optional_states_switched_off_are_frozen_and_left_out_of_the_analysis() {
+        let o = options(|c| {
+            c.baro.estimate_bias = false;
+            c.mag.estimate_earth_field = false;
+            c.mag.estimate_bias = false;
+            c.imu.estimate_accel_bias = false;
+        });
+        let est = crate::estimator::Estimator::new(&o);
+        let mask = est.static_mask();
+        for i in [BBARO, MAG_N, MAG_N + 2, MAG_B, MAG_B + 2, BA, BA + 2] {
+            assert!(!mask.is_on(i), "{} estimated", STATE_NAMES[i]);
+        }
+        for i in [0, VEL, POS, BG] {
+            assert!(mask.is_on(i), "{} frozen", STATE_NAMES[i]);
+        }
+        let r = analyze_configured(&o, Condition::InMotion);
+        assert_eq!(r.analysed_states.len(), 12, "{:?}", r.analysed_states);
     }
 
     #[test]

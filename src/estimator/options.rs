@@ -89,6 +89,9 @@ pub struct GpsOptions {
 #[serde(deny_unknown_fields)]
 pub struct BaroOptions {
     pub enabled: bool,
+    /// Estimate the baro bias state (false: frozen at 0, kept in `P` as a
+    /// consider state with `initial_bias_std_m`, never corrected).
+    pub estimate_bias: bool,
     /// Altitude noise, 1σ, m.
     pub noise_m: f64,
     /// Bias random walk, m/√s.
@@ -131,6 +134,11 @@ pub struct MagOptions {
     /// with (ArduPilot's HIGHRES_IMU carries the latest 10 Hz compass
     /// reading, ≈ 45 ms old), ms: fused against the attitude of that time.
     pub delay_ms: f64,
+    /// Estimate the earth-field and the body hard-iron bias states (false:
+    /// each frozen at its prior, kept in `P` as a consider state, never
+    /// corrected; the field's prior is the WMM's once the origin is known).
+    pub estimate_earth_field: bool,
+    pub estimate_bias: bool,
     /// Random walk of the earth-field and body-bias states, gauss/√s.
     pub earth_field_random_walk: f64,
     pub bias_random_walk: f64,

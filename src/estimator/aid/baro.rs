@@ -118,6 +118,7 @@ mod tests {
     fn near_the_ground_the_rotor_wash_error_is_added_as_noise() {
         let opts = BaroOptions {
             enabled: true,
+            estimate_bias: true,
             noise_m: 0.5,
             bias_random_walk: 0.01,
             initial_bias_std_m: 5.0,
