@@ -18,23 +18,36 @@ mkdir -p "$OUT"
 samples() { # OUT_CSV TLOG highres|scaled
   [ -f "$1" ] || python3 "$TOOLS/tlog2samples.py" "$2" "$1" "$3" > /dev/null
 }
-ERLE="$OUT/erle_samples.csv"
-samples "$ERLE" "$DATA/real/apm_erle_pxf_quad_flight/apm_erle_pxf_quad_flight.tlog" highres
+REAL="$DATA/real"
+samples "$OUT/erle_samples.csv" "$REAL/apm_erle_pxf_quad_flight/apm_erle_pxf_quad_flight.tlog" highres
+samples "$OUT/cubeorange_samples.csv" "$REAL/px4_cubeorange_takeoff_land/px4_cubeorange_takeoff_land.tlog" highres
+samples "$OUT/fmuv5_samples.csv" "$REAL/px4_fmuv5_failed_takeoff/px4_fmuv5_failed_takeoff.tlog" highres
 samples "$OUT/sitl_samples.csv" "$DATA/sitl-ardupilot/sitl_ardupilot_flight.tlog" highres
 samples "$OUT/sitl_samples50.csv" "$DATA/sitl-ardupilot/sitl_ardupilot_flight.tlog" scaled
 samples "$OUT/faults_samples.csv" "$DATA/sitl-ardupilot-faults/sitl_ardupilot_faults.tlog" highres
-# name | samples | truth | from_s | to_s   (truth "-" = score against the autopilot's reference CSV)
-FLIGHTS="sitl|$OUT/sitl_samples.csv|$DATA/sitl-ardupilot/truth.csv|51|234
-sitl50|$OUT/sitl_samples50.csv|$DATA/sitl-ardupilot/truth.csv|51|234
-faults|$OUT/faults_samples.csv|$DATA/sitl-ardupilot-faults/truth.csv|51|269
-erle|$ERLE|-|0|0"
-while IFS='|' read -r name samples truth from to; do
+# The mock autopilot's survey and cruise (PX4 flavour, 200 Hz), recorded here.
+cargo build --release -p mavnav
+for sc in survey cruise; do
+  [ -f "$OUT/mock_$sc.tlog" ] || target/release/mavnav sitl --scenario "$sc" --flavour px4 \
+    --record "$OUT/mock_$sc.tlog" --truth "$OUT/mock_${sc}_truth.csv" > /dev/null
+  samples "$OUT/mock_${sc}_samples.csv" "$OUT/mock_$sc.tlog" highres
+done
+# name | samples | truth ("-": the autopilot's reference CSV below) | from_s | to_s | config | reference
+FLIGHTS="sitl|$OUT/sitl_samples.csv|$DATA/sitl-ardupilot/truth.csv|51|234|config/ardupilot.toml|
+sitl50|$OUT/sitl_samples50.csv|$DATA/sitl-ardupilot/truth.csv|51|234|config/ardupilot.toml|
+faults|$OUT/faults_samples.csv|$DATA/sitl-ardupilot-faults/truth.csv|51|269|config/ardupilot.toml|
+mock_survey|$OUT/mock_survey_samples.csv|$OUT/mock_survey_truth.csv|0|1e9|config/default.toml|
+mock_cruise|$OUT/mock_cruise_samples.csv|$OUT/mock_cruise_truth.csv|0|1e9|config/default.toml|
+erle|$OUT/erle_samples.csv|-|0|0|config/ardupilot.toml|$REAL/apm_erle_pxf_quad_flight/apm_erle_pxf_quad_flight_reference.csv
+cubeorange|$OUT/cubeorange_samples.csv|-|0|0|config/px4.toml|$REAL/px4_cubeorange_takeoff_land/px4_cubeorange_takeoff_land_reference.csv
+fmuv5|$OUT/fmuv5_samples.csv|-|0|0|config/px4.toml|$REAL/px4_fmuv5_failed_takeoff/px4_fmuv5_failed_takeoff_reference.csv"
+while IFS='|' read -r name samples truth from to config reference; do
   for imu in mavnav own; do
     dir="$OUT/$name-fimu_$imu"
-    "$BIN" "$samples" --out-dir "$dir" --config config/ardupilot.toml --repeat "$REPEAT" --fusion-imu "$imu" > "$dir.log" 2>&1
+    "$BIN" "$samples" --out-dir "$dir" --config "$config" --repeat "$REPEAT" --fusion-imu "$imu" > "$dir.log" 2>&1
     for est in mavnav fusion_nav; do
       if [ "$truth" = "-" ]; then
-        score=$(python3 "$TOOLS/cmpref.py" "$dir/$est.csv" "$DATA/real/apm_erle_pxf_quad_flight/apm_erle_pxf_quad_flight_reference.csv")
+        score=$(python3 "$TOOLS/cmpref.py" "$dir/$est.csv" "$reference")
       else
         score=$(python3 "$TOOLS/score.py" "$dir/$est.csv" "$truth" "$from" "$to")
       fi

@@ -335,3 +335,21 @@ fn a_gps_jump_held_longer_than_reset_after_s_resets_to_gps_and_is_counted() {
     .unwrap();
     assert!(after.pos_h_max_m < 3.0, "{after}");
 }
+
+#[test]
+fn without_gps_the_loose_inclinometer_stays_out_of_banked_turns() {
+    // The cruise flown with GPS off (dead reckoning throughout): its turns
+    // pass the |f| ≈ g and rate tests, so the inclinometer used to be
+    // offered the apparent vertical of a banked turn (83 gate rejections,
+    // tilt 0.88°); vetoed by the estimated horizontal specific force, none
+    // reaches the gate (tilt 0.75°).
+    let rec = recorded(&Scenario::load("cruise").unwrap(), Flavour::Px4);
+    let mut cfg = Config::embedded_default();
+    cfg.gps.enabled = false;
+    let (r, rep, _) = rec.replay_and_score(&cfg, "est.csv");
+    println!("{rep}\n{r}");
+    let tilt = rep.aid.iter().find(|a| a.name == "tilt").unwrap();
+    assert!(tilt.fused > 500, "{tilt:?}");
+    assert!(tilt.rejected <= 5, "{tilt:?}");
+    assert!(r.tilt_rms_deg < 0.8, "tilt {}", r.tilt_rms_deg);
+}

@@ -444,11 +444,26 @@ impl Estimator {
         } else if self.mode == NavMode::DeadReckoning
             && (stats.mean_accel.norm() - self.core.gravity_mps2()).abs() < 0.3
             && stats.mean_gyro.norm() < 0.2
+            && !self.banked_turn(stats)
         {
             // No GPS, low dynamics: a loose inclinometer keeps tilt bounded.
             self.tilt
                 .on_quiet(&mut self.core, time_us, &stats.mean_accel, 5.0);
         }
+    }
+
+    /// A sustained horizontal acceleration the |f| ≈ g test cannot see: a
+    /// coordinated turn at bank φ has |f| = g / cos φ (13° passes 0.3 m/s²)
+    /// and, at speed, a small rate; its specific force rotated to NED with
+    /// the estimated attitude has a horizontal part ≈ g tan φ. Allowed: the
+    /// rest test's `zupt.horizontal_accel_max_mps2` plus what a 3σ tilt
+    /// error alone would put there (3 g σ_tilt).
+    fn banked_turn(&self, st: &WindowStats) -> bool {
+        let f_n = self.core.x.q_nb * (st.mean_accel - self.core.x.accel_bias_mps2);
+        let sd = self.att_std_rpy(&self.core.x.q_nb);
+        let allowed = self.opts.zupt.horizontal_accel_max_mps2
+            + 3.0 * self.core.gravity_mps2() * sd.x.max(sd.y);
+        f_n.xy().norm() > allowed
     }
 
     fn update_mode(&mut self, time_us: u64, at_rest: bool) {
