@@ -326,9 +326,12 @@ impl Estimator {
     fn guard_finite(&mut self) {
         // A variance must be finite and not negative (every update floors
         // the diagonal at ≥ 0; a negative one means P lost its structure).
-        let diag_ok = (0..N).all(|i| {
-            let v = self.core.p[(i, i)];
-            v.is_finite() && v >= 0.0
+        // (0 ≤ v ≤ f64::MAX is false for NaN and ±∞; folded without
+        // branches: this runs on every IMU sample.)
+        let p = &self.core.p;
+        let diag_ok = (0..N).fold(true, |ok, i| {
+            let v = p[(i, i)];
+            ok & (0.0..=f64::MAX).contains(&v)
         });
         if !(self.core.x.is_finite() && diag_ok) {
             self.reset(ResetReason::NonFinite);
