@@ -220,11 +220,16 @@ fn update_is_safe<const M: usize>(
         && below(w.as_slice(), 1e150)
 }
 
-/// `P ← sym(P) + W Kᵀ − K sᵀ` in place on the upper triangle, mirrored,
-/// with the variance floors applied (see [`fuse`]). Column `j` of the upper
-/// triangle is `P[0..=j, j] + Σ_m (W[0..=j, m] K[j, m] − K[0..=j, m] s[j, m])`:
+/// `P ← P + W Kᵀ − K sᵀ` in place on the upper triangle, mirrored, with the
+/// variance floors applied (see [`fuse`]). `P` is read from its upper
+/// triangle only (the lower one is its mirror after every update; the
+/// covariance step's rounding may leave them a few ulps apart, and averaging
+/// the two, as this did before, changed no output digit on any flight).
+/// Column `j` of the upper triangle is
+/// `P[0..=j, j] + Σ_m (W[0..=j, m] K[j, m] − K[0..=j, m] s[j, m])`:
 /// contiguous AXPYs over the column-major storage. In place is safe: step
-/// `j` reads `P[0..=j, j]` and `P[j, 0..=j]`, which no earlier step wrote.
+/// `j` reads column `j` above the diagonal, `P[0..=j, j]`; step `j' < j`
+/// wrote only column `j'` and row `j'` (`P[0..=j', j']`, `P[j', 0..=j']`).
 fn joseph_upper_mirrored<const M: usize>(
     p: &mut Cov,
     k: &SMatrix<f64, N, M>,
@@ -239,11 +244,7 @@ fn joseph_upper_mirrored<const M: usize>(
     let mut scratch = [0.0f64; N];
     for j in 0..N {
         let col = &mut scratch[..=j];
-        // The symmetric part of the incoming P (symmetric up to the
-        // rounding of the covariance propagation).
-        for (i, c) in col.iter_mut().enumerate() {
-            *c = 0.5 * (ps[j * N + i] + ps[i * N + j]);
-        }
+        col.copy_from_slice(&ps[j * N..j * N + j + 1]);
         for m in 0..M {
             let (kj, sj) = (ks[m * N + j], ss[m * N + j]);
             let wc = &ws[m * N..m * N + j + 1];
