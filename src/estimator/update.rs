@@ -237,6 +237,7 @@ fn joseph_upper_mirrored<const M: usize>(
     w: &SMatrix<f64, N, M>,
     floors: &[f64; N],
 ) {
+    const { assert!(M >= 1, "a measurement has at least one row") };
     let (ks, ss, ws) = (k.as_slice(), s.as_slice(), w.as_slice());
     let ps = p.as_mut_slice();
     // One scratch column for all j: each step overwrites its 0..=j before
@@ -244,8 +245,14 @@ fn joseph_upper_mirrored<const M: usize>(
     let mut scratch = [0.0f64; N];
     for j in 0..N {
         let col = &mut scratch[..=j];
-        col.copy_from_slice(&ps[j * N..j * N + j + 1]);
-        for m in 0..M {
+        // m = 0 starts from P's column (no separate copy: a slice copy is a
+        // libc memcpy call per column).
+        let (kj, sj) = (ks[j], ss[j]);
+        let pc = &ps[j * N..j * N + j + 1];
+        for (((c, &pi), &wi), &ki) in col.iter_mut().zip(pc).zip(&ws[..=j]).zip(&ks[..=j]) {
+            *c = pi + (wi * kj - ki * sj);
+        }
+        for m in 1..M {
             let (kj, sj) = (ks[m * N + j], ss[m * N + j]);
             let wc = &ws[m * N..m * N + j + 1];
             let kc = &ks[m * N..m * N + j + 1];
