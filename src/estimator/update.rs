@@ -200,7 +200,7 @@ pub fn fuse<const M: usize>(
     (Outcome::Fused, dx)
 }
 
-/// Whether `P' = sym(P) + W Kᵀ − K sᵀ` is certainly finite: every input
+/// Whether `P' = P + W Kᵀ − K sᵀ` is certainly finite: every input
 /// finite and bounded so that no sum can overflow (|P|, and each of the M
 /// products of the update terms, below 1e300). Checked before `P` is
 /// touched, so the update can run in place and a rejected update leaves `P`
