@@ -122,6 +122,16 @@ impl Gate {
 /// (`W` is zero up to rounding on the estimated rows, `−s` on the frozen
 /// ones), which is what is computed here, on the upper triangle only and
 /// mirrored, so `P` stays exactly symmetric.
+///
+/// Being the same polynomial in `K`, this keeps what the Joseph form is for:
+/// an error δK in the gain (rounding, or the zeroed rows of frozen states)
+/// enters `P'` only at second order. It is not, like the factored form, a
+/// sum of positive semi-definite products, so an update that removes nearly
+/// all of a variance (posterior / prior near machine ε) could lose
+/// definiteness by cancellation; here the smallest ratios are ≈ 1e-4
+/// (zero-velocity σ 0.02 m/s against a velocity σ of metres per second) in
+/// double precision, and the variance floors and the guard on a negative
+/// diagonal (`Estimator::guard_finite`) back it up.
 pub fn fuse<const M: usize>(
     p: &mut Cov,
     meas: &Measurement<M>,
