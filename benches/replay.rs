@@ -53,8 +53,9 @@ fn replay_survey_no_csv(b: Bencher) {
 
 /// Replay writing the estimates CSV (one row per IMU sample) to a new file,
 /// as `mavnav replay FLIGHT.tlog --out estimates.csv` does on a first run.
-/// The previous iteration's file is removed outside the timed part.
-#[divan::bench(sample_count = 10)]
+/// The previous iteration's file is removed outside the timed part (one
+/// iteration per sample: divan makes a sample's inputs before timing it).
+#[divan::bench(sample_count = 10, sample_size = 1)]
 fn replay_survey_with_csv(b: Bencher) {
     let f = flight();
     let cfg = Config::embedded_default();

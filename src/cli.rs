@@ -160,7 +160,7 @@ pub enum Command {
         #[arg(long, default_value_t = 3600.0)]
         horizon: f64,
     },
-    /// Print the observability analysis of the configured filter (at rest and in motion).
+    /// Print the observability analysis of the configured filter (at rest, in motion, over a flight).
     Check,
     /// Run live against an autopilot.
     Run {

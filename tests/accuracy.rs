@@ -342,14 +342,19 @@ fn without_gps_the_loose_inclinometer_stays_out_of_banked_turns() {
     // pass the |f| ≈ g and rate tests, so the inclinometer used to be
     // offered the apparent vertical of a banked turn (83 gate rejections,
     // tilt 0.88°); vetoed by the estimated horizontal specific force, none
-    // reaches the gate (tilt 0.75°).
+    // reaches the gate (tilt 0.75°; with the veto blocking every in-flight
+    // update, 0.84°).
     let rec = recorded(&Scenario::load("cruise").unwrap(), Flavour::Px4);
     let mut cfg = Config::embedded_default();
     cfg.gps.enabled = false;
     let (r, rep, _) = rec.replay_and_score(&cfg, "est.csv");
     println!("{rep}\n{r}");
-    let tilt = rep.aid.iter().find(|a| a.name == "tilt").unwrap();
-    assert!(tilt.fused > 500, "{tilt:?}");
+    let aid = |name: &str| *rep.aid.iter().find(|a| a.name == name).unwrap();
+    let (tilt, zero_rate) = (aid("tilt"), aid("zero_rate"));
+    // At rest the tilt and zero-rate updates go together; the rest of the
+    // tilt updates are the dead-reckoning inclinometer's, in flight (148
+    // here): the veto must not block it everywhere.
+    assert!(tilt.fused > zero_rate.fused + 75, "{tilt:?} {zero_rate:?}");
     assert!(tilt.rejected <= 5, "{tilt:?}");
     assert!(r.tilt_rms_deg < 0.8, "tilt {}", r.tilt_rms_deg);
 }

@@ -1129,3 +1129,37 @@ fn new_core(o: &EstimatorOptions, mask: StateMask) -> Core {
     }
     core
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_negative_variance_resets_the_estimator_with_its_reason() {
+        let opts = crate::config::Config::embedded_default().estimator_options();
+        let mut est = Estimator::new(&opts);
+        let imu = |t: u64| {
+            Sample::Imu(ImuSample {
+                time_us: t,
+                accel_mps2: Vector3::new(0.0, 0.0, -9.81),
+                gyro_radps: Vector3::zeros(),
+                temperature_c: None,
+            })
+        };
+        est.process(&imu(1_000_000));
+        est.process(&imu(1_005_000));
+        assert_eq!(est.counters.resets, 0);
+        // Finite, but not a variance: P has lost its structure. (The guard
+        // runs after every sample; an IMU sample while waiting returns
+        // before the filter runs, so a barometer sample brings it here.)
+        est.core.p[(BG, BG)] = -1e-12;
+        est.process(&Sample::Baro(crate::sample::BaroSample {
+            time_us: 1_010_000,
+            pressure_pa: 95_000.0,
+            temperature_c: None,
+        }));
+        assert_eq!(est.counters.resets, 1);
+        assert_eq!(est.last_reset(), Some(ResetReason::NonFinite));
+        assert!((0..N).all(|i| est.core.p[(i, i)] >= 0.0));
+    }
+}

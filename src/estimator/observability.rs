@@ -166,7 +166,8 @@ fn typical_uncertainty(o: &EstimatorOptions) -> [f64; N] {
             BBARO => o.baro.initial_bias_std_m,
             _ if i < MAG_B => o.mag.initial_earth_field_std_gauss,
             _ if i < GPS_ERR => o.mag.initial_bias_std_gauss,
-            _ => o.gps.correlated_error_std_m,
+            _ if i < GPS_ERR + 2 => o.gps.correlated_error_std_m,
+            _ => o.gps.correlated_error_std_v_m,
         };
         if !(v.is_finite() && *v > 0.0) {
             *v = 1.0;
@@ -200,11 +201,15 @@ pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> Configu
     let gravity = Vector3::new(0.0, 0.0, g);
     // (roll, pitch, yaw, NED acceleration, at rest) per segment.
     let rest_start = (0.02, -0.01, 0.5, Vector3::zeros(), true);
+    // The accelerations sum to zero over the equal segments, so the vehicle
+    // is at rest again when the flight's final rest begins (a zero-velocity
+    // update on a vehicle still moving would be an impossible flight, and
+    // made heading look observable with no heading sensor at all).
     let motion = [
         (0.1, -0.05, 0.3, Vector3::new(1.0, 0.0, 0.0), false),
         (-0.15, 0.1, 1.9, Vector3::new(0.0, -1.5, 0.3), false),
         (0.05, 0.2, -2.4, Vector3::new(-1.0, 1.0, -0.5), false),
-        (0.2, -0.1, -0.9, Vector3::new(0.5, 0.8, 0.0), false),
+        (0.2, -0.1, -0.9, Vector3::new(0.0, 0.5, 0.2), false),
     ];
     let rest_end = (-0.01, 0.03, -2.0, Vector3::zeros(), true);
     let poses: Vec<(f64, f64, f64, Vector3<f64>, bool)> = match condition {
@@ -425,6 +430,18 @@ mod tests {
         }
         let r = analyze_configured(&o, Condition::InMotion);
         assert_eq!(r.analysed_states.len(), 12, "{:?}", r.analysed_states);
+    }
+
+    #[test]
+    fn with_no_heading_sensor_heading_is_unobservable_even_over_a_flight() {
+        // No GPS, no magnetometer: nothing in a flight that starts and ends
+        // at rest can tell the heading (the model has no earth rate).
+        let o = options(|c| {
+            c.gps.enabled = false;
+            c.mag.enabled = false;
+        });
+        let flight = unobservable_over_a_flight(&o);
+        assert!(flight.contains(&"att_d"), "{flight:?}");
     }
 
     #[test]

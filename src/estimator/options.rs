@@ -89,8 +89,9 @@ pub struct GpsOptions {
 #[serde(deny_unknown_fields)]
 pub struct BaroOptions {
     pub enabled: bool,
-    /// Estimate the baro bias state (false: frozen at 0, kept in `P` as a
-    /// consider state with `initial_bias_std_m`, never corrected).
+    /// Estimate the baro bias state (false: a consider state, in `P` with
+    /// `initial_bias_std_m` but never corrected: fixed at the baro − GPS
+    /// height offset of the first fix, 0 before it).
     pub estimate_bias: bool,
     /// Altitude noise, 1σ, m.
     pub noise_m: f64,

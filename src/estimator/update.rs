@@ -123,9 +123,10 @@ impl Gate {
 /// ones), which is what is computed here, on the upper triangle only and
 /// mirrored, so `P` stays exactly symmetric.
 ///
-/// Being the same polynomial in `K`, this keeps what the Joseph form is for:
-/// an error δK in the gain (rounding, or the zeroed rows of frozen states)
-/// enters `P'` only at second order. It is not, like the factored form, a
+/// Being the same polynomial in `K`, it is exact for any gain, the zeroed
+/// rows of frozen states included, and keeps what the Joseph form is for
+/// against rounding: an error δK in the computed gain enters `P'` only at
+/// second order. It is not, like the factored form, a
 /// sum of positive semi-definite products, so an update that removes nearly
 /// all of a variance (posterior / prior near machine ε) could lose
 /// definiteness by cancellation; here the smallest ratios are ≈ 1e-4

@@ -122,8 +122,8 @@ impl Cells<'_> {
         let start = self.pos;
         self.scaled_int::<D>(n);
         let len = self.pos - start;
-        // The row buffer has room past the cell; a text longer than the
-        // memo (never with these columns) is just not kept.
+        // The row buffer has room past the cell (MAX_ROW); every cell text
+        // fits the memo, but a longer one would just not be kept.
         memo.len = if len <= MEMO_TEXT { len as u8 } else { 0 };
         memo.n = n;
         memo.text.copy_from_slice(&self.b[start..start + MEMO_TEXT]);
@@ -221,7 +221,8 @@ fn scaled<const D: usize>(v: f64) -> Option<i64> {
     Some(round_half_away(x))
 }
 
-/// Bytes of cell text a [`CellMemo`] keeps (sign, 16 digits, point: 18).
+/// Bytes of cell text a [`CellMemo`] keeps: the longest cell, sign, 19
+/// digits and the point (21, from `Cells::digits`), fits.
 const MEMO_TEXT: usize = 24;
 
 /// The last text written for one column: its scaled value and bytes.
