@@ -56,6 +56,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             ))?;
             println!("{}", r.score);
             print!("{}", r.report);
+            let e = &r.score.estimates;
+            anyhow::ensure!(
+                e.odometry + e.vision_position + e.vision_speed > 0,
+                "the mock autopilot received no estimate from mavnav over UDP loopback \
+                 (see the live run summary above: frames in, samples, estimates, sent)"
+            );
             Ok(())
         }
         Command::Sitl {

@@ -160,17 +160,25 @@ impl LiveScore {
     /// One line for a terminal status display.
     pub fn status_line(&self) -> String {
         let e = &self.estimates;
+        // "-" until there is something to score (no estimate yet).
+        let fig = |v: f64, decimals: usize| {
+            if v.is_finite() {
+                format!("{v:.decimals$}")
+            } else {
+                "-".to_string()
+            }
+        };
         format!(
-            "t={:6.1}s sent={} rx={} est={} ({:.0} Hz) tilt={:.2}° yaw={:.2}° vel={:.2} m/s lat p50={:.0} ms px4 ok/rej={}/{} ap ok/rej={}/{}",
+            "t={:6.1}s sent={} rx={} est={} ({:.0} Hz) tilt={}° yaw={}° vel={} m/s lat p50={} ms px4 ok/rej={}/{} ap ok/rej={}/{}",
             self.sim_time_s,
             self.autopilot.frames_sent,
             self.autopilot.rx.by_name.values().sum::<u64>(),
             e.odometry + e.vision_position + e.vision_speed,
             e.rate_hz,
-            e.tilt_deg.rms(),
-            e.yaw_deg.rms(),
-            e.vel_mps.rms(),
-            e.latency_ms.0,
+            fig(e.tilt_deg.rms(), 2),
+            fig(e.yaw_deg.rms(), 2),
+            fig(e.vel_mps.rms(), 2),
+            fig(e.latency_ms.0, 0),
             e.px4.accepted,
             e.px4.rejected_total(),
             e.ardupilot.accepted,
