@@ -738,24 +738,20 @@ impl Estimator {
         pos_std: f64,
         bg_std: f64,
     ) {
-        let o = &self.opts;
+        let sd = initial_std(
+            &self.opts,
+            &StartStd {
+                tilt: tilt_std,
+                yaw: yaw_std,
+                vel: vel_std,
+                pos: pos_std,
+                gyro_bias: bg_std,
+            },
+        );
         let mut p = Cov::zeros();
-        let mut set = |start: usize, len: usize, sd: f64| {
-            for i in start..start + len {
-                p[(i, i)] = sd * sd;
-            }
-        };
-        set(ATT, 2, tilt_std);
-        set(ATT + 2, 1, yaw_std);
-        set(VEL, 3, vel_std);
-        set(POS, 3, pos_std);
-        set(BG, 3, bg_std);
-        set(BA, 3, o.imu.accel_turn_on_bias_max / 3.0);
-        set(BBARO, 1, o.baro.initial_bias_std_m);
-        set(MAG_N, 3, o.mag.initial_earth_field_std_gauss);
-        set(MAG_B, 3, o.mag.initial_bias_std_gauss);
-        set(GPS_ERR, 2, o.gps.correlated_error_std_m);
-        set(GPS_ERR + 2, 1, o.gps.correlated_error_std_v_m);
+        for (i, s) in sd.iter().enumerate() {
+            p[(i, i)] = s * s;
+        }
         self.core.p = p;
         self.core.clear_accumulator();
     }
@@ -1039,6 +1035,38 @@ fn lag_adjusted_mag(o: &EstimatorOptions) -> options::MagOptions {
 }
 
 /// States frozen by configuration (sensors disabled, optional states off).
+/// The 1σ a start gives the attitude, velocity, position and gyro bias
+/// (from the alignment at rest, or an air start's priors).
+pub(crate) struct StartStd {
+    pub tilt: f64,
+    pub yaw: f64,
+    pub vel: f64,
+    pub pos: f64,
+    pub gyro_bias: f64,
+}
+
+/// Initial 1σ of every state: the start's for attitude, velocity, position
+/// and gyro bias; the configuration's for the rest (the turn-on
+/// accelerometer bias by the 3σ rule, the initial baro-bias, magnetic and
+/// GPS-error σ). The initial `P` is its square on the diagonal; the
+/// observability analysis weighs states by it.
+pub(crate) fn initial_std(o: &EstimatorOptions, start: &StartStd) -> [f64; N] {
+    let mut sd = [0.0; N];
+    let mut set = |first: usize, len: usize, v: f64| sd[first..first + len].fill(v);
+    set(ATT, 2, start.tilt);
+    set(ATT + 2, 1, start.yaw);
+    set(VEL, 3, start.vel);
+    set(POS, 3, start.pos);
+    set(BG, 3, start.gyro_bias);
+    set(BA, 3, o.imu.accel_turn_on_bias_max / 3.0);
+    set(BBARO, 1, o.baro.initial_bias_std_m);
+    set(MAG_N, 3, o.mag.initial_earth_field_std_gauss);
+    set(MAG_B, 3, o.mag.initial_bias_std_gauss);
+    set(GPS_ERR, 2, o.gps.correlated_error_std_m);
+    set(GPS_ERR + 2, 1, o.gps.correlated_error_std_v_m);
+    sd
+}
+
 fn configured_mask(o: &EstimatorOptions) -> StateMask {
     let mut m = StateMask::all();
     if !o.imu.estimate_accel_bias {

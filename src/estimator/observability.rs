@@ -21,7 +21,8 @@ use super::aid::tilt::tilt_measurement;
 use super::aid::zero_velocity::{zero_rate_measurement, zero_velocity_measurement};
 use super::options::EstimatorOptions;
 use super::predict::{CovAccumulator, core_a};
-use super::state::{BA, BBARO, BG, CORE, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, VEL};
+use super::state::{BA, BBARO, CORE, GPS_ERR, MAG_B, MAG_N, N, Nominal, STATE_NAMES};
+use super::{StartStd, initial_std};
 
 /// Result of one analysis.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,31 +150,19 @@ fn state_at(roll: f64, pitch: f64, yaw: f64) -> Nominal {
     }
 }
 
-/// The scale each state is analysed in: its typical uncertainty, from the
-/// configuration where it says (turn-on biases by the 3σ rule, the initial
-/// baro-bias and magnetic σ, the GPS error σ), else a round figure (attitude
-/// 0.1 rad, the alignment's yaw limit; velocity and position the GPS's
-/// default accuracies).
+/// The scale each state is analysed in: its initial σ ([`initial_std`]),
+/// with round figures for what a start sets (attitude 0.1 rad, the
+/// alignment's yaw limit; velocity and position the GPS's default
+/// accuracies; the gyro bias by the 3σ rule on its turn-on maximum).
 fn typical_uncertainty(o: &EstimatorOptions) -> [f64; N] {
-    let mut s = [1.0; N];
-    for (i, v) in s.iter_mut().enumerate() {
-        *v = match i {
-            _ if i < VEL => 0.1,
-            _ if i < POS => o.gps.default_vel_acc_mps,
-            _ if i < BG => o.gps.default_h_acc_m,
-            _ if i < BA => o.imu.gyro_turn_on_bias_max / 3.0,
-            _ if i < BBARO => o.imu.accel_turn_on_bias_max / 3.0,
-            BBARO => o.baro.initial_bias_std_m,
-            _ if i < MAG_B => o.mag.initial_earth_field_std_gauss,
-            _ if i < GPS_ERR => o.mag.initial_bias_std_gauss,
-            _ if i < GPS_ERR + 2 => o.gps.correlated_error_std_m,
-            _ => o.gps.correlated_error_std_v_m,
-        };
-        if !(v.is_finite() && *v > 0.0) {
-            *v = 1.0;
-        }
-    }
-    s
+    let start = StartStd {
+        tilt: 0.1,
+        yaw: 0.1,
+        vel: o.gps.default_vel_acc_mps,
+        pos: o.gps.default_h_acc_m,
+        gyro_bias: o.imu.gyro_turn_on_bias_max / 3.0,
+    };
+    initial_std(o, &start).map(|v| if v.is_finite() && v > 0.0 { v } else { 1.0 })
 }
 
 /// Analyse the full error model with the sensors the options enable.
@@ -344,6 +333,7 @@ impl std::fmt::Display for ConfiguredReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimator::state::{BG, POS, VEL};
 
     fn options(edit: impl FnOnce(&mut crate::config::Config)) -> EstimatorOptions {
         let mut c = crate::config::Config::embedded_default();
