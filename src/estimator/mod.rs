@@ -434,8 +434,15 @@ impl Estimator {
         }
         let z = &self.opts.zupt;
         let rate = st.mean_gyro - self.core.x.gyro_bias_radps;
-        let f_n = self.core.x.q_nb * (st.mean_accel - self.core.x.accel_bias_mps2);
-        rate.norm() > z.rate_max_aligned_radps || f_n.xy().norm() > z.horizontal_accel_max_mps2
+        rate.norm() > z.rate_max_aligned_radps
+            || self.horizontal_specific_force_mps2(st) > z.horizontal_accel_max_mps2
+    }
+
+    /// The horizontal part of the window's bias-corrected specific force,
+    /// rotated to NED with the estimated attitude, m/s².
+    fn horizontal_specific_force_mps2(&self, st: &WindowStats) -> f64 {
+        let x = &self.core.x;
+        (x.q_nb * (st.mean_accel - x.accel_bias_mps2)).xy().norm()
     }
 
     /// Zero-velocity / zero-rate / tilt updates when the IMU says quiet.
@@ -462,11 +469,10 @@ impl Estimator {
     /// rest test's `zupt.horizontal_accel_max_mps2` plus what a 3σ tilt
     /// error alone would put there (3 g σ_tilt).
     fn banked_turn(&self, st: &WindowStats) -> bool {
-        let f_n = self.core.x.q_nb * (st.mean_accel - self.core.x.accel_bias_mps2);
         let sd = self.att_std_rpy(&self.core.x.q_nb);
         let allowed = self.opts.zupt.horizontal_accel_max_mps2
             + 3.0 * self.core.gravity_mps2() * sd.x.max(sd.y);
-        f_n.xy().norm() > allowed
+        self.horizontal_specific_force_mps2(st) > allowed
     }
 
     fn update_mode(&mut self, time_us: u64, at_rest: bool) {
