@@ -34,6 +34,22 @@ impl Recorded {
     }
 }
 
+/// Score `est` against the recording's truth between two times of the
+/// scenario (its fault windows' clock), converted to the boot clock.
+fn score_window(
+    rec: &Recorded,
+    est: &std::path::Path,
+    sc: &Scenario,
+    from_s: f64,
+    to_s: f64,
+) -> ScoreReport {
+    let window = ScoreOptions {
+        from_time_usec: Some(sc.boot_time_us(from_s)),
+        to_time_usec: Some(sc.boot_time_us(to_s)),
+    };
+    score_csv_with(est, &rec.truth, &window).unwrap()
+}
+
 fn replay_and_score(name: &str, flavour: Flavour) -> ScoreReport {
     let rec = recorded(&Scenario::load(name).unwrap(), flavour);
     let (r, _, _) = rec.replay_and_score(&Config::embedded_default(), "est.csv");
@@ -120,10 +136,7 @@ fn every_scripted_fault_gets_the_expected_response() {
     // duplication, reordering and delay jitter on the link.
     let sc = Scenario::load("survey_faults").unwrap();
     let rec = recorded(&sc, Flavour::Px4);
-    // Fault windows are scenario time; the estimates are stamped with the
-    // autopilot's boot time, which reads `boot_time_at_start_s` at the start.
-    let boot_us = |scenario_s: f64| ((sc.location.boot_time_at_start_s + scenario_s) * 1e6) as u64;
-    let (tlog, truth) = (&rec.tlog, &rec.truth);
+    let tlog = &rec.tlog;
     let est = rec.dir.path().join("est.csv");
     let cfg = Config::embedded_default();
     let rep = run_replay(tlog, &cfg, false, Some(&est), false).unwrap();
@@ -140,15 +153,7 @@ fn every_scripted_fault_gets_the_expected_response() {
     assert!(rep.summary.timeline.duplicates.iter().sum::<u64>() > 0);
     // Outage bridged: during the outage (100–130 s of the scenario) the
     // position stays within 5 m and inside 3σ.
-    let outage = score_csv_with(
-        &est,
-        truth,
-        &ScoreOptions {
-            from_time_usec: Some(boot_us(100.0)),
-            to_time_usec: Some(boot_us(130.0)),
-        },
-    )
-    .unwrap();
+    let outage = score_window(&rec, &est, &sc, 100.0, 130.0);
     println!("outage:\n{outage}");
     assert!(outage.pos_h_max_m < 5.0, "{}", outage.pos_h_max_m);
     assert!(
@@ -158,15 +163,7 @@ fn every_scripted_fault_gets_the_expected_response() {
     );
     // The glitch window (150–155 s and a second after): the position did
     // not follow the 25 m jump.
-    let glitch = score_csv_with(
-        &est,
-        truth,
-        &ScoreOptions {
-            from_time_usec: Some(boot_us(150.0)),
-            to_time_usec: Some(boot_us(156.0)),
-        },
-    )
-    .unwrap();
+    let glitch = score_window(&rec, &est, &sc, 150.0, 156.0);
     assert!(glitch.pos_h_max_m < 3.0, "{}", glitch.pos_h_max_m);
     // Every row is finite.
     let text = std::fs::read_to_string(&est).unwrap();
@@ -323,16 +320,7 @@ fn a_gps_jump_held_longer_than_reset_after_s_resets_to_gps_and_is_counted() {
         "{rep}"
     );
     // Back on the truth 20 s after the jump ended.
-    let boot_us = |scenario_s: f64| ((sc.location.boot_time_at_start_s + scenario_s) * 1e6) as u64;
-    let after = score_csv_with(
-        &est,
-        &rec.truth,
-        &ScoreOptions {
-            from_time_usec: Some(boot_us(140.0)),
-            to_time_usec: Some(boot_us(200.0)),
-        },
-    )
-    .unwrap();
+    let after = score_window(&rec, &est, &sc, 140.0, 200.0);
     assert!(after.pos_h_max_m < 3.0, "{after}");
 }
 

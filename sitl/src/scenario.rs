@@ -397,6 +397,13 @@ impl Scenario {
         Ok(sc)
     }
 
+    /// The autopilot's boot clock, µs (the stamp of every message it sends,
+    /// so of every estimate), `scenario_s` seconds into the scenario: fault
+    /// windows are scenario time, `score --from/--to` boot time.
+    pub fn boot_time_us(&self, scenario_s: f64) -> u64 {
+        ((self.location.boot_time_at_start_s + scenario_s) * 1e6) as u64
+    }
+
     /// Length of the flight, s.
     pub fn duration_s(&self) -> f64 {
         self.duration_s

@@ -513,7 +513,7 @@ mod tests {
         assert!((r.within_2sigma_all - 8.0 / 9.0).abs() < 1e-9);
         assert_eq!(r.within_3sigma_pos_h, 1.0);
         // A window: only rows from 20 s of boot time on.
-        let boot0 = (sc.location.boot_time_at_start_s * 1e6) as u64;
+        let boot0 = sc.boot_time_us(0.0);
         let w = score_csv_with(
             &est_path,
             &truth,
