@@ -11,7 +11,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::wrap_pi;
+use super::{SampleWindow, wrap_pi};
 use crate::estimator::core::Core;
 use crate::estimator::magfield::EarthField;
 use crate::estimator::options::MagOptions;
@@ -163,12 +163,8 @@ pub struct MagAid {
     opts: MagOptions,
     gate: Gate,
     pub model: Option<EarthField>,
-    /// Running mean of the samples since the last fusion.
-    sum: Vector3<f64>,
-    /// Sum of the sample times relative to the window start, µs.
-    sum_dt_us: u64,
-    count: u32,
-    window_start_us: Option<u64>,
+    /// The samples since the last fusion.
+    window: SampleWindow<Vector3<f64>>,
 }
 
 impl MagAid {
@@ -180,10 +176,7 @@ impl MagAid {
             opts: opts.clone(),
             gate: Gate::from_sigma(opts.gate_sigma),
             model: None,
-            sum: Vector3::zeros(),
-            sum_dt_us: 0,
-            count: 0,
-            window_start_us: None,
+            window: SampleWindow::new(opts.fuse_rate_hz, Vector3::zeros()),
         }
     }
 
@@ -196,10 +189,7 @@ impl MagAid {
     }
 
     pub fn clear(&mut self) {
-        self.sum = Vector3::zeros();
-        self.sum_dt_us = 0;
-        self.count = 0;
-        self.window_start_us = None;
+        self.window.clear();
     }
 
     /// Accumulate a sample; fuse the window mean when the window is full.
@@ -207,19 +197,11 @@ impl MagAid {
         if !self.opts.enabled {
             return None;
         }
-        let start = *self.window_start_us.get_or_insert(s.time_us);
-        self.sum += s.field_gauss;
-        self.sum_dt_us += s.time_us.saturating_sub(start);
-        self.count += 1;
-        let period_us = (1e6 / self.opts.fuse_rate_hz) as u64;
-        if s.time_us.saturating_sub(start) + period_us / 2 < period_us {
-            return None;
-        }
-        let mean = self.sum / self.count as f64;
-        let mean_time_us = start + self.sum_dt_us / self.count as u64;
-        let valid_us = mean_time_us.saturating_sub((self.opts.delay_ms * 1e3) as u64);
-        self.clear();
-        Some(self.fuse(core, &mean, valid_us, s.time_us))
+        let mean = self.window.push(s.field_gauss, s.time_us)?;
+        let valid_us = mean
+            .time_us
+            .saturating_sub((self.opts.delay_ms * 1e3) as u64);
+        Some(self.fuse(core, &mean.value, valid_us, s.time_us))
     }
 
     /// Fuse the field `m_b`, valid at `valid_us`, received at `time_us`.
