@@ -304,6 +304,7 @@ impl Config {
             0.0,
             50.0,
         )?;
+        v.float("baro.fuse_rate_hz", b.fuse_rate_hz, 0.1, 1000.0)?;
         v.float("baro.bias_random_walk", b.bias_random_walk, 0.0, 10.0)?;
         v.float(
             "baro.initial_bias_std_m",

@@ -265,28 +265,41 @@ fn a_3d_gps_speed_is_detected_and_read_as_such() {
 fn the_take_off_ground_effect_on_the_baro_is_absorbed() {
     // The mock's rotor wash: the baro reads 2 m low at the ground, fading
     // out by 1.5 m, while the rotors run (PX4 cubeorange log: 2.1 m). The
-    // default's added baro noise near the ground must keep the vertical
-    // velocity right through the take-off and landing; without it
-    // (ground_effect_std_m = 0) the baro pulls v_D the wrong way.
+    // default's added baro noise near the ground absorbs it: every baro
+    // window is fused and the vertical velocity stays right through the
+    // take-off and landing. Without it (ground_effect_std_m = 0) the 2 m
+    // error is some 5σ of a 25 Hz mean (σ 0.5/√2 m): the baro pulls v_D the
+    // wrong way until the gate starts rejecting it (measured: v_D 0.0085
+    // with, 0.0113 m/s and 74 rejections without; fused sample by sample,
+    // 50 Hz at σ 0.5 m, none is rejected and v_D is 0.021 m/s).
     let mut sc = Scenario::load("survey").unwrap();
     sc.baro.ground_effect_m = 2.0;
     let rec = recorded(&sc, Flavour::Px4);
     let score = |std_m: f64, name: &str| {
         let mut cfg = Config::embedded_default();
         cfg.baro.ground_effect_std_m = std_m;
-        let (r, _, _) = rec.replay_and_score(&cfg, name);
-        println!("baro.ground_effect_std_m = {std_m}:\n{r}");
-        r
+        let (r, rep, _) = rec.replay_and_score(&cfg, name);
+        let baro = *rep.aid.iter().find(|a| a.name == "baro").unwrap();
+        println!(
+            "baro.ground_effect_std_m = {std_m}: baro fused {} rejected {}\n{r}",
+            baro.fused, baro.rejected
+        );
+        (r, baro)
     };
-    let on = score(
+    let (on, baro_on) = score(
         Config::embedded_default().baro.ground_effect_std_m,
         "on.csv",
     );
-    let off = score(0.0, "off.csv");
+    let (off, baro_off) = score(0.0, "off.csv");
     assert!(on.vel_vert_rms_mps <= 0.015, "vd {}", on.vel_vert_rms_mps);
     assert!(on.tilt_rms_deg <= 0.3, "tilt {}", on.tilt_rms_deg);
+    assert_eq!(baro_on.rejected, 0, "rotor wash rejected, not absorbed");
     assert!(
-        on.vel_vert_rms_mps < 0.6 * off.vel_vert_rms_mps,
+        baro_off.rejected > 0,
+        "without the added noise nothing was rejected"
+    );
+    assert!(
+        on.vel_vert_rms_mps < 0.85 * off.vel_vert_rms_mps,
         "vd with {} vs without {}",
         on.vel_vert_rms_mps,
         off.vel_vert_rms_mps

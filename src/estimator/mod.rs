@@ -276,6 +276,7 @@ impl Estimator {
         self.mode = NavMode::Waiting;
         self.rest.clear();
         self.mag.clear();
+        self.baro.clear();
         self.zupt.clear();
         self.tilt.clear();
         // A new GPS aid (its timers are on the old boot clock), keeping the counters.

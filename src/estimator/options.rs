@@ -106,6 +106,9 @@ pub struct BaroOptions {
     /// to `noise_m`, m; 0 = off (see `aid::baro::measurement_sigma_m`).
     pub ground_effect_std_m: f64,
     pub ground_effect_height_m: f64,
+    /// Fuse at most at this rate, Hz: the samples in between are averaged
+    /// (see `aid::baro`).
+    pub fuse_rate_hz: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

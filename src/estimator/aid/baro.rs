@@ -3,9 +3,18 @@
 //! `z_m = z + b_z + w_z`. Without GPS height the bias is not observable (the
 //! notes' example), so it is frozen then, and only the vertical position and
 //! velocity are corrected.
+//!
+//! Samples are averaged down to `fuse_rate_hz` (default 25 Hz; ArduPilot's
+//! EKF3 fuses the baro at most every 50 ms, dropping the samples in
+//! between). The mean of `n` samples is compared with the height at the mean
+//! of their times, from the state history (at a 5 m/s climb, 20 ms are
+//! 0.1 m), with its white noise `σ/√n`: the same information as `n` separate
+//! updates at a fraction of the cost (a scalar update is ≈ 8 000
+//! instructions; fused one by one at 50 Hz, the baro took 12 % of a replay).
 
 use nalgebra::{SMatrix, SVector};
 
+use super::SampleWindow;
 use crate::estimator::core::Core;
 use crate::estimator::options::BaroOptions;
 use crate::estimator::state::{BBARO, N, Nominal, POS};
@@ -41,19 +50,22 @@ pub fn baro_measurement(
     }
 }
 
-/// The baro altitude σ: near the ground (take-off and landing, within
+/// The σ of the mean of `n` baro altitudes: `noise/√n` for the white noise.
+/// Near the ground (take-off and landing, within
 /// `ground_effect_height_m` of the last rest and 5 s of leaving it) the rotor
 /// wash raises the static pressure and the baro reads low, by ≈ 2 m on the
-/// PX4 cubeorange take-off; that error is added as noise,
-/// `σ = √(noise² + ground_effect_std²)`. (EKF2 uses a one-sided dead zone,
+/// PX4 cubeorange take-off; that error is added as noise, not averaged down
+/// (it is the same in every sample of a window),
+/// `σ = √(noise²/n + ground_effect_std²)`. (EKF2 uses a one-sided dead zone,
 /// EKF2_GND_EFF_DZ; with a noisy baro and no land detector to end it, a dead
 /// zone biases the height upward: measured on the mock while trying it (not
 /// kept), v_D RMS 0.007 → 0.17 m/s on the air start.)
-pub fn measurement_sigma_m(o: &BaroOptions, in_ground_effect: bool) -> f64 {
+pub fn measurement_sigma_m(o: &BaroOptions, in_ground_effect: bool, n: u32) -> f64 {
+    let white = o.noise_m / f64::from(n.max(1)).sqrt();
     if in_ground_effect {
-        o.noise_m.hypot(o.ground_effect_std_m)
+        white.hypot(o.ground_effect_std_m)
     } else {
-        o.noise_m
+        white
     }
 }
 
@@ -62,6 +74,8 @@ pub struct BaroAid {
     pub status: AidStatus,
     opts: BaroOptions,
     gate: Gate,
+    /// The altitudes (ISA, m) since the last fusion.
+    window: SampleWindow<f64>,
 }
 
 impl BaroAid {
@@ -70,11 +84,17 @@ impl BaroAid {
             status: AidStatus::new("baro"),
             opts: opts.clone(),
             gate: Gate::from_sigma(opts.gate_sigma),
+            window: SampleWindow::new(opts.fuse_rate_hz, 0.0),
         }
     }
 
-    /// Fuse one sample. `bias_observable` is false while no GPS height is
-    /// fused: the bias is then frozen (Schmidt update).
+    pub fn clear(&mut self) {
+        self.window.clear();
+    }
+
+    /// Add one sample; fuse the window's mean when the sample closes it.
+    /// `bias_observable` is false while no GPS height is fused: the bias is
+    /// then frozen (Schmidt update).
     pub fn fuse(
         &mut self,
         core: &mut Core,
@@ -94,8 +114,13 @@ impl BaroAid {
                 return None;
             }
         };
-        let sigma = measurement_sigma_m(&self.opts, in_ground_effect);
-        let meas = baro_measurement(alt, &core.x, alt_ref, sigma);
+        let mean = self.window.push(alt, s.time_us)?;
+        let sigma = measurement_sigma_m(&self.opts, in_ground_effect, mean.count);
+        // Innovation and Jacobian at the height of the window's mean time,
+        // correction now (the delayed-measurement approximation, as for GPS).
+        let mut x = core.x;
+        x.pos_ned_m = core.state_at(mean.time_us).pos_ned_m;
+        let meas = baro_measurement(mean.value, &x, alt_ref, sigma);
         let frozen: &[usize] = if bias_observable { &[] } else { &[BBARO] };
         Some(core.fuse(&meas, &self.gate, frozen, &mut self.status, s.time_us))
     }
@@ -125,9 +150,13 @@ mod tests {
             gate_sigma: 5.0,
             ground_effect_std_m: 2.0,
             ground_effect_height_m: 2.0,
+            fuse_rate_hz: 25.0,
         };
-        assert_eq!(measurement_sigma_m(&opts, false), 0.5);
-        assert!((measurement_sigma_m(&opts, true) - 4.25f64.sqrt()).abs() < 1e-12);
+        assert_eq!(measurement_sigma_m(&opts, false, 1), 0.5);
+        assert!((measurement_sigma_m(&opts, true, 1) - 4.25f64.sqrt()).abs() < 1e-12);
+        // The white noise of a mean of 4 halves; the rotor-wash error does not.
+        assert_eq!(measurement_sigma_m(&opts, false, 4), 0.25);
+        assert!((measurement_sigma_m(&opts, true, 4) - 4.0625f64.sqrt()).abs() < 1e-12);
     }
 
     #[test]
