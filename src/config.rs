@@ -304,7 +304,7 @@ impl Config {
             0.0,
             50.0,
         )?;
-        v.float("baro.fuse_rate_hz", b.fuse_rate_hz, 0.1, 1000.0)?;
+        v.float("baro.fuse_rate_hz", b.fuse_rate_hz, 1.0, 1000.0)?;
         v.float("baro.bias_random_walk", b.bias_random_walk, 0.0, 10.0)?;
         v.float(
             "baro.initial_bias_std_m",
@@ -338,7 +338,7 @@ impl Config {
             0.0,
             90.0,
         )?;
-        v.float("mag.fuse_rate_hz", m.fuse_rate_hz, 0.1, 1000.0)?;
+        v.float("mag.fuse_rate_hz", m.fuse_rate_hz, 1.0, 1000.0)?;
         v.float("mag.delay_ms", m.delay_ms, 0.0, 500.0)?;
         v.float(
             "mag.earth_field_random_walk",

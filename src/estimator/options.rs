@@ -107,7 +107,8 @@ pub struct BaroOptions {
     pub ground_effect_std_m: f64,
     pub ground_effect_height_m: f64,
     /// Fuse at most at this rate, Hz: the samples in between are averaged
-    /// (see `aid::baro`).
+    /// (see `aid::baro`). At least 1 Hz: a window's mean time must stay
+    /// inside the state history (512 IMU samples, 2.6 s at 200 Hz).
     pub fuse_rate_hz: f64,
 }
 
@@ -132,7 +133,8 @@ pub struct MagOptions {
     /// than this fraction, or its inclination by more than `inclination_tolerance_deg`.
     pub norm_tolerance: f64,
     pub inclination_tolerance_deg: f64,
-    /// Fuse at most at this rate (samples in between are averaged), Hz.
+    /// Fuse at most at this rate (samples in between are averaged), Hz; at
+    /// least 1 Hz (see `BaroOptions::fuse_rate_hz`).
     pub fuse_rate_hz: f64,
     /// How much older the field reading is than the timestamp it arrives
     /// with (ArduPilot's HIGHRES_IMU carries the latest 10 Hz compass

@@ -74,8 +74,11 @@ pub struct BaroAid {
     pub status: AidStatus,
     opts: BaroOptions,
     gate: Gate,
-    /// The altitudes (ISA, m) since the last fusion.
+    /// The altitudes (ISA, m) since the last fusion, and whether any of
+    /// them was near the ground / all of them had the bias observable.
     window: SampleWindow<f64>,
+    window_near_ground: bool,
+    window_bias_observable: bool,
 }
 
 impl BaroAid {
@@ -85,11 +88,15 @@ impl BaroAid {
             opts: opts.clone(),
             gate: Gate::from_sigma(opts.gate_sigma),
             window: SampleWindow::new(opts.fuse_rate_hz, 0.0),
+            window_near_ground: false,
+            window_bias_observable: true,
         }
     }
 
     pub fn clear(&mut self) {
         self.window.clear();
+        self.window_near_ground = false;
+        self.window_bias_observable = true;
     }
 
     /// Add one sample; fuse the window's mean when the sample closes it.
@@ -114,8 +121,15 @@ impl BaroAid {
                 return None;
             }
         };
+        // The flags of the window: near the ground if any sample was, the
+        // bias observable only if it was for all (after a break in the
+        // stream they include the sample that opens the next window).
+        self.window_near_ground |= in_ground_effect;
+        self.window_bias_observable &= bias_observable;
         let mean = self.window.push(alt, s.time_us)?;
-        let sigma = measurement_sigma_m(&self.opts, in_ground_effect, mean.count);
+        let (near_ground, bias_observable) = (self.window_near_ground, self.window_bias_observable);
+        (self.window_near_ground, self.window_bias_observable) = (false, true);
+        let sigma = measurement_sigma_m(&self.opts, near_ground, mean.count);
         // Innovation and Jacobian at the height of the window's mean time,
         // correction now (the delayed-measurement approximation, as for GPS).
         let mut x = core.x;
