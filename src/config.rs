@@ -305,6 +305,7 @@ impl Config {
             50.0,
         )?;
         v.float("baro.fuse_rate_hz", b.fuse_rate_hz, 1.0, 1000.0)?;
+        v.float("baro.reset_after_s", b.reset_after_s, 0.1, 600.0)?;
         v.float("baro.bias_random_walk", b.bias_random_walk, 0.0, 10.0)?;
         v.float(
             "baro.initial_bias_std_m",

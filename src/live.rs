@@ -110,6 +110,7 @@ pub struct LiveReport {
     /// The aiding sources' status at the end, and GPS resets.
     pub aid: [crate::estimator::update::AidStatus; 8],
     pub gps_resets: u64,
+    pub baro_resets: u64,
     /// Modes the estimator went through (waiting, aligning, navigating, dead_reckoning).
     pub modes_seen: [bool; 4],
     /// The filter's standard deviations of every estimate sent, when
@@ -538,6 +539,7 @@ pub async fn run_live(
     report.odometry_echoes = fusion.echoes();
     report.aid = est.aid_status();
     report.gps_resets = est.gps_resets();
+    report.baro_resets = est.baro_resets();
     Ok(report)
 }
 
@@ -587,8 +589,8 @@ impl std::fmt::Display for LiveReport {
         )?;
         writeln!(
             f,
-            "  autopilot reboots {}; estimator resets {}; GPS resets {}",
-            self.reboots, self.resets, self.gps_resets
+            "  autopilot reboots {}; estimator resets {}; GPS resets {}; baro resets {}",
+            self.reboots, self.resets, self.gps_resets, self.baro_resets
         )?;
         writeln!(f, "  fusion seen: {}", self.fusion)
     }

@@ -28,6 +28,7 @@ pub struct ReplayReport {
     /// Every aiding source's status at the end (see `AidStatus`).
     pub aid: [crate::estimator::update::AidStatus; 8],
     pub gps_resets: u64,
+    pub baro_resets: u64,
     /// What GPS_RAW_INT `vel` was read as (ground or 3-D speed), and how.
     pub gps_speed: String,
     pub unobservable: Vec<&'static str>,
@@ -138,6 +139,7 @@ pub fn run_replay(
         aid_lines,
         aid: est.aid_status(),
         gps_resets: est.gps_resets(),
+        baro_resets: est.baro_resets(),
         gps_speed: est.gps_speed_meaning(),
         unobservable: est.unobservable_states().to_vec(),
         compare: compare.then(|| compare_with_autopilot(&ours, &refs)),
@@ -229,6 +231,11 @@ impl fmt::Display for ReplayReport {
             f,
             "  GPS resets          {} (position reset to GPS after rejecting it for gps.reset_after_s)",
             self.gps_resets
+        )?;
+        writeln!(
+            f,
+            "  baro resets         {} (bias, or without GPS height the height, reset after rejecting the baro for baro.reset_after_s)",
+            self.baro_resets
         )?;
         if !self.unobservable.is_empty() {
             writeln!(

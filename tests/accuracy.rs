@@ -338,13 +338,50 @@ fn a_gps_jump_held_longer_than_reset_after_s_resets_to_gps_and_is_counted() {
 }
 
 #[test]
+fn a_baro_step_rejected_for_reset_after_s_resets_the_baro_bias_and_is_counted() {
+    // The survey's baro reading 4 m high from scenario 100 s on (a pressure
+    // step): beyond the gate of a 25 Hz mean, so rejected; after
+    // `baro.reset_after_s` (7 s) the bias is reset so that the baro agrees
+    // with the GPS height (counted, in the summary). Without the reset the
+    // bias random walk keeps the gate shut for minutes and the vertical
+    // channel runs on GPS height alone (measured: v_D 0.009 with, 0.033 m/s
+    // without; vpos 0.75 / 1.14 m).
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.faults.push(Fault::BaroStep {
+        start_s: 100.0,
+        end_s: 1000.0,
+        offset_m: 4.0,
+    });
+    let rec = recorded(&sc, Flavour::Px4);
+    let cfg = Config::embedded_default();
+    let (with, rep, _) = rec.replay_and_score(&cfg, "with.csv");
+    println!("{rep}\n{with}");
+    assert_eq!(rep.baro_resets, 1, "{rep}");
+    assert!(rep.to_string().contains("baro resets         1"), "{rep}");
+    assert!(with.vel_vert_rms_mps <= 0.015, "{with}");
+    let mut never = Config::embedded_default();
+    never.baro.reset_after_s = 600.0;
+    let (without, rep, _) = rec.replay_and_score(&never, "without.csv");
+    println!("without the reset:\n{without}");
+    assert_eq!(rep.baro_resets, 0);
+    assert!(
+        with.vel_vert_rms_mps < 0.5 * without.vel_vert_rms_mps,
+        "v_D with {} vs without {}",
+        with.vel_vert_rms_mps,
+        without.vel_vert_rms_mps
+    );
+}
+
+#[test]
 fn without_gps_the_loose_inclinometer_stays_out_of_banked_turns() {
     // The cruise flown with GPS off (dead reckoning throughout): its turns
     // pass the |f| ≈ g and rate tests, so the inclinometer used to be
     // offered the apparent vertical of a banked turn (83 gate rejections,
     // tilt 0.88°); vetoed by the estimated horizontal specific force, none
     // reaches the gate (tilt 0.75°; with the veto blocking every in-flight
-    // update, 0.84°).
+    // update, 0.84°). Since the baro holds the height without GPS (its bias
+    // is 0 ± the random walk relative to its own first reading, not ± 5 m),
+    // 0.50°.
     let rec = recorded(&Scenario::load("cruise").unwrap(), Flavour::Px4);
     let mut cfg = Config::embedded_default();
     cfg.gps.enabled = false;
@@ -357,5 +394,5 @@ fn without_gps_the_loose_inclinometer_stays_out_of_banked_turns() {
     // here): the veto must not block it everywhere.
     assert!(tilt.fused > zero_rate.fused + 75, "{tilt:?} {zero_rate:?}");
     assert!(tilt.rejected <= 5, "{tilt:?}");
-    assert!(r.tilt_rms_deg < 0.8, "tilt {}", r.tilt_rms_deg);
+    assert!(r.tilt_rms_deg < 0.65, "tilt {}", r.tilt_rms_deg);
 }

@@ -349,7 +349,7 @@ impl Autopilot {
             };
             self.last_baro = self.baro.sample(
                 truth.geo.height_m,
-                ground_effect,
+                ground_effect + faults.baro_offset_m,
                 1.0 / self.sc.baro.rate_hz,
                 faults.baro_spikes,
             );

@@ -25,6 +25,13 @@ pub enum Fault {
         #[serde(default = "half")]
         probability: f64,
     },
+    /// The barometer's altitude off by `offset_m` (a pressure step: weather,
+    /// a door opening on an indoor flight, a sensor fault).
+    BaroStep {
+        start_s: f64,
+        end_s: f64,
+        offset_m: f64,
+    },
     /// An extra magnetic field in body axes (e.g. motor currents), gauss.
     MagDisturbance {
         start_s: f64,
@@ -92,6 +99,7 @@ impl Fault {
             Fault::GpsOutage { start_s, end_s }
             | Fault::GpsJump { start_s, end_s, .. }
             | Fault::BaroSpikes { start_s, end_s, .. }
+            | Fault::BaroStep { start_s, end_s, .. }
             | Fault::MagDisturbance { start_s, end_s, .. }
             | Fault::ImuDropout { start_s, end_s }
             | Fault::AccelClip { start_s, end_s, .. }
@@ -129,6 +137,11 @@ impl Fault {
         {
             bail!("fault {self:?}: range_mps2 must be positive");
         }
+        if let Fault::BaroStep { offset_m, .. } = *self
+            && !offset_m.is_finite()
+        {
+            bail!("fault {self:?}: offset_m must be finite");
+        }
         if let Fault::DelayJitter { max_ms, .. } = *self
             && !(0.0..10_000.0).contains(&max_ms)
         {
@@ -147,6 +160,8 @@ pub struct SensorFaults {
     pub gps_offset_ned_m: [f64; 3],
     /// Barometer spikes `(magnitude_pa, probability)`.
     pub baro_spikes: Option<(f64, f64)>,
+    /// Added to the barometer's altitude, m.
+    pub baro_offset_m: f64,
     /// Extra field, body gauss.
     pub mag_disturbance_gauss: [f64; 3],
     /// No IMU messages.
@@ -171,6 +186,7 @@ pub fn sensor_faults_at(faults: &[Fault], t_s: f64) -> SensorFaults {
                 probability,
                 ..
             } => s.baro_spikes = Some((magnitude_pa, probability)),
+            Fault::BaroStep { offset_m, .. } => s.baro_offset_m += offset_m,
             Fault::MagDisturbance {
                 field_body_gauss, ..
             } => {

@@ -43,7 +43,7 @@ use tracing::{info, warn};
 pub use estimate::{Estimate, NavMode};
 pub use options::EstimatorOptions;
 
-use self::aid::baro::{BaroAid, pressure_altitude_m};
+use self::aid::baro::{BaroAid, BaroEvent, pressure_altitude_m};
 use self::aid::gps::{GpsAid, GpsEvent};
 use self::aid::mag::{MagAid, heading_bias_sensitivity, mag_heading};
 use self::aid::tilt::TiltAid;
@@ -248,6 +248,11 @@ impl Estimator {
 
     pub fn gps_resets(&self) -> u64 {
         self.gps.resets
+    }
+
+    /// Baro resets after a long rejection (bias or height, see `aid::baro`).
+    pub fn baro_resets(&self) -> u64 {
+        self.baro.resets
     }
 
     /// What GPS_RAW_INT `vel` was read as, and how that was decided.
@@ -854,7 +859,23 @@ impl Estimator {
             g - self.core.x.pos_ned_m.z < self.opts.baro.ground_effect_height_m
                 && s.time_us.saturating_sub(self.ground_time_us) < GROUND_EFFECT_MAX_US
         });
-        self.baro.fuse(&mut self.core, s, gps_height, near_ground);
+        if let Some(BaroEvent::Reset { height }) =
+            self.baro.fuse(&mut self.core, s, gps_height, near_ground)
+        {
+            warn!(
+                t_s = s.time_us as f64 * 1e-6,
+                "baro rejected for {} s: {} reset so that the baro agrees",
+                self.opts.baro.reset_after_s,
+                if height {
+                    "height (no GPS height)"
+                } else {
+                    "baro bias (GPS height holds)"
+                }
+            );
+            if height {
+                self.bump_reset_counter();
+            }
+        }
         None
     }
 
@@ -1168,6 +1189,66 @@ fn new_core(o: &EstimatorOptions, mask: StateMask) -> Core {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// At rest for `rest_s` (200 Hz IMU, 50 Hz baro and mag, no GPS), then
+    /// the baro reads `step_m` higher for `step_s`: (baro resets, reset
+    /// counter, the estimate's height above the start at the end, m).
+    fn baro_step_at_rest(step_m: f64, step_s: f64) -> (u64, u8, f64) {
+        let mut cfg = crate::config::Config::embedded_default();
+        // No rotor-wash noise: the baro at its own 0.5 m σ while at rest.
+        cfg.baro.ground_effect_std_m = 0.0;
+        let mut est = Estimator::new(&cfg.estimator_options());
+        let p0 = 95_000.0;
+        // ISA near 95 kPa: dh/dp = −1 / (ρ g), ρ ≈ 1.14 kg/m³.
+        let dp_per_m = -1.14 * 9.81;
+        let (rest_s, total_s) = (30.0, 30.0 + step_s);
+        let mut last = None;
+        for k in 0..(total_s * 200.0) as u64 {
+            let t = 1_000_000 + k * 5_000;
+            last = est
+                .process(&Sample::Imu(ImuSample {
+                    time_us: t,
+                    accel_mps2: Vector3::new(0.0, 0.0, -9.81),
+                    gyro_radps: Vector3::zeros(),
+                    temperature_c: None,
+                }))
+                .or(last);
+            if k % 4 == 0 {
+                let stepped = (k as f64 / 200.0) >= rest_s;
+                est.process(&Sample::Baro(crate::sample::BaroSample {
+                    time_us: t,
+                    pressure_pa: p0 + if stepped { step_m * dp_per_m } else { 0.0 },
+                    temperature_c: None,
+                }));
+                est.process(&Sample::Mag(MagSample {
+                    time_us: t,
+                    field_gauss: Vector3::new(0.2, 0.0, 0.4),
+                }));
+            }
+        }
+        let e = last.expect("aligned at rest");
+        assert!(e.pos_rel_start_ned_m.iter().all(|v| v.is_finite()));
+        (
+            est.baro_resets(),
+            est.reset_counter(),
+            -e.pos_rel_start_ned_m.z,
+        )
+    }
+
+    #[test]
+    fn without_gps_a_baro_step_beyond_the_gate_resets_the_height_to_the_baro() {
+        // Without GPS the baro is the only height reference. 20 m at once is
+        // far outside the gate: rejected, then after
+        // baro.reset_after_s (7 s) the height is reset to the baro, counted,
+        // and the reset counter bumped (the estimate jumped).
+        let (resets, counter, up_m) = baro_step_at_rest(20.0, 15.0);
+        assert_eq!((resets, counter), (1, 1));
+        assert!((up_m - 20.0).abs() < 0.5, "height {up_m} m");
+        // Before reset_after_s it is only rejected.
+        let (resets, counter, up_m) = baro_step_at_rest(20.0, 5.0);
+        assert_eq!((resets, counter), (0, 0));
+        assert!(up_m.abs() < 0.5, "height {up_m} m");
+    }
 
     #[test]
     fn a_negative_variance_resets_the_estimator_with_its_reason() {

@@ -110,6 +110,11 @@ pub struct BaroOptions {
     /// (see `aid::baro`). At least 1 Hz: a window's mean time must stay
     /// inside the state history (512 IMU samples, 2.6 s at 200 Hz).
     pub fuse_rate_hz: f64,
+    /// Rejected by the gate this long without a fused window in between
+    /// (a step in the pressure, not a spike): reset, s. With GPS height the
+    /// baro bias is reset so that the baro agrees with the height; without
+    /// it the height is reset to the baro (see `aid::baro`).
+    pub reset_after_s: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

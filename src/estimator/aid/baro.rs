@@ -11,8 +11,18 @@
 //! 0.1 m), with its white noise `σ/√n`: the same information as `n` separate
 //! updates at a fraction of the cost (a scalar update is ≈ 8 000
 //! instructions; fused one by one at 50 Hz, the baro took 12 % of a replay).
+//!
+//! A baro rejected by the gate for `reset_after_s` with no window fused in
+//! between (a pressure step: weather, a door, a sensor fault; spikes
+//! interleave with fused windows and never get there) is reset, counted
+//! and logged, as the GPS is: with GPS height fused, the bias takes the
+//! step (the height is the GPS's); without it the baro is the only height
+//! reference, and the height is reset to it (a jump of the estimate, which
+//! bumps the reset counter). Without this a step beyond the gate would be
+//! rejected for good: the bias random walk (0.01 m/√s) never lets the gate
+//! open again.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{SMatrix, SVector, Vector3};
 
 use super::SampleWindow;
 use crate::estimator::core::Core;
@@ -79,6 +89,19 @@ pub struct BaroAid {
     window: SampleWindow<f64>,
     window_near_ground: bool,
     window_bias_observable: bool,
+    /// Resets after a long rejection (see the module doc).
+    pub resets: u64,
+}
+
+/// What one baro sample led to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BaroEvent {
+    Fusion(Outcome),
+    /// Rejected for `reset_after_s`: the bias (`height: false`) or the
+    /// height (`height: true`) was reset so that the baro agrees.
+    Reset {
+        height: bool,
+    },
 }
 
 impl BaroAid {
@@ -90,6 +113,7 @@ impl BaroAid {
             window: SampleWindow::new(opts.fuse_rate_hz, 0.0),
             window_near_ground: false,
             window_bias_observable: true,
+            resets: 0,
         }
     }
 
@@ -108,7 +132,7 @@ impl BaroAid {
         s: &BaroSample,
         bias_observable: bool,
         in_ground_effect: bool,
-    ) -> Option<Outcome> {
+    ) -> Option<BaroEvent> {
         if !self.opts.enabled {
             return None;
         }
@@ -116,8 +140,15 @@ impl BaroAid {
         let alt_ref = match core.alt_ref_m {
             Some(a) => a,
             None => {
-                // First baro sample before any GPS: it defines z = 0.
+                // First baro sample before any GPS: it defines z = 0, and
+                // with it the bias: the baro's error relative to its own
+                // first reading, 0 now, growing by the random walk (the
+                // configured initial σ is that of baro − GPS height, set at
+                // the first fix). Left at that σ (5 m) as a consider state
+                // without GPS, it would take nearly every innovation: the
+                // height barely followed the baro (gain P_zz / (P_zz + P_bb + R)).
                 core.alt_ref_m = Some(alt + core.x.pos_ned_m.z - core.x.baro_bias_m);
+                core.reset_block(BBARO, 1, self.opts.bias_random_walk.powi(2).max(1e-6));
                 return None;
             }
         };
@@ -136,7 +167,40 @@ impl BaroAid {
         x.pos_ned_m = core.state_at(mean.time_us).pos_ned_m;
         let meas = baro_measurement(mean.value, &x, alt_ref, sigma);
         let frozen: &[usize] = if bias_observable { &[] } else { &[BBARO] };
-        Some(core.fuse(&meas, &self.gate, frozen, &mut self.status, s.time_us))
+        let outcome = core.fuse(&meas, &self.gate, frozen, &mut self.status, s.time_us);
+        let rejected_for_s = self
+            .status
+            .rejecting_since_us
+            .map_or(0.0, |t0| s.time_us.saturating_sub(t0) as f64 * 1e-6);
+        if outcome == Outcome::Rejected && rejected_for_s >= self.opts.reset_after_s {
+            return Some(self.reset(core, meas.innovation[0], bias_observable, sigma));
+        }
+        Some(BaroEvent::Fusion(outcome))
+    }
+
+    /// Make the baro agree with the estimate: `innovation` (measured −
+    /// predicted altitude) goes into the bias when GPS height holds the
+    /// height, else into the height (`z` is down: `−innovation`).
+    fn reset(
+        &mut self,
+        core: &mut Core,
+        innovation_m: f64,
+        bias_observable: bool,
+        sigma_m: f64,
+    ) -> BaroEvent {
+        self.resets += 1;
+        self.status.rejecting_since_us = None;
+        if bias_observable {
+            core.x.baro_bias_m += innovation_m;
+            core.reset_block(BBARO, 1, self.opts.initial_bias_std_m.powi(2));
+            BaroEvent::Reset { height: false }
+        } else {
+            let dpos = Vector3::new(0.0, 0.0, -innovation_m);
+            core.x.pos_ned_m += dpos;
+            core.reset_block(POS + 2, 1, sigma_m * sigma_m);
+            core.history.shift(&dpos, &Vector3::zeros());
+            BaroEvent::Reset { height: true }
+        }
     }
 }
 
@@ -165,6 +229,7 @@ mod tests {
             ground_effect_std_m: 2.0,
             ground_effect_height_m: 2.0,
             fuse_rate_hz: 25.0,
+            reset_after_s: 7.0,
         };
         assert_eq!(measurement_sigma_m(&opts, false, 1), 0.5);
         assert!((measurement_sigma_m(&opts, true, 1) - 4.25f64.sqrt()).abs() < 1e-12);
