@@ -37,7 +37,7 @@ pub mod state;
 pub mod update;
 pub mod vibration;
 
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use tracing::{info, warn};
 
 pub use estimate::{Estimate, NavMode};
@@ -983,14 +983,16 @@ impl Estimator {
     /// Roll, pitch, yaw σ: the NED attitude covariance rotated into the
     /// heading frame of `q_nb` (the attitude being reported).
     fn att_std_rpy(&self, q_nb: &UnitQuaternion<f64>) -> Vector3<f64> {
-        let p_att = self.core.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
+        let p = &self.core.p;
         let (c, s) = yaw_cos_sin(&q_nb.to_rotation_matrix().into_inner());
-        let rz = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
-        let p_h = rz.transpose() * p_att * rz;
+        // The diagonal of Rzᵀ P_att Rz, Rz the rotation by the yaw: the
+        // columns of Rz are (c, s, 0) and (−s, c, 0).
+        let (p00, p11, p22) = (p[(ATT, ATT)], p[(ATT + 1, ATT + 1)], p[(ATT + 2, ATT + 2)]);
+        let cross = c * s * (p[(ATT, ATT + 1)] + p[(ATT + 1, ATT)]);
         Vector3::new(
-            p_h[(0, 0)].max(0.0).sqrt(),
-            p_h[(1, 1)].max(0.0).sqrt(),
-            p_att[(2, 2)].max(0.0).sqrt(),
+            (c * c * p00 + cross + s * s * p11).max(0.0).sqrt(),
+            (s * s * p00 - cross + c * c * p11).max(0.0).sqrt(),
+            p22.max(0.0).sqrt(),
         )
     }
 

@@ -123,15 +123,18 @@ impl Nominal {
     }
 
     pub fn is_finite(&self) -> bool {
-        self.q_nb.coords.iter().all(|v| v.is_finite())
-            && self.vel_ned_mps.iter().all(|v| v.is_finite())
-            && self.pos_ned_m.iter().all(|v| v.is_finite())
-            && self.gyro_bias_radps.iter().all(|v| v.is_finite())
-            && self.accel_bias_mps2.iter().all(|v| v.is_finite())
-            && self.baro_bias_m.is_finite()
-            && self.mag_earth_ned_gauss.iter().all(|v| v.is_finite())
-            && self.mag_bias_body_gauss.iter().all(|v| v.is_finite())
-            && self.gps_err_ned_m.iter().all(|v| v.is_finite())
+        // Folded without branches over plain slices: this runs on every IMU
+        // sample (nalgebra's matrix iterators cost several times more).
+        let fin = |s: &[f64]| s.iter().fold(true, |ok, v| ok & v.is_finite());
+        fin(self.q_nb.coords.as_slice())
+            & fin(self.vel_ned_mps.as_slice())
+            & fin(self.pos_ned_m.as_slice())
+            & fin(self.gyro_bias_radps.as_slice())
+            & fin(self.accel_bias_mps2.as_slice())
+            & self.baro_bias_m.is_finite()
+            & fin(self.mag_earth_ned_gauss.as_slice())
+            & fin(self.mag_bias_body_gauss.as_slice())
+            & fin(self.gps_err_ned_m.as_slice())
     }
 }
 

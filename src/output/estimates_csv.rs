@@ -97,7 +97,7 @@ impl Cells<'_> {
     #[inline(always)]
     fn fixed<const D: usize>(&mut self, v: f64) {
         match scaled::<D>(v) {
-            Some(n) => self.scaled_int::<D>(n),
+            Some(n) => self.scaled_int::<D, false>(n),
             None => self.bytes(b"nan"),
         }
     }
@@ -106,11 +106,12 @@ impl Cells<'_> {
     /// to the next (biases change only at updates, σ only when `P` is
     /// propagated or updated: 75–95 % of rows repeat them): when the
     /// rounded value is the one `memo` holds, its text is copied instead of
-    /// formatted again. The bytes are the same either way.
+    /// formatted again. The bytes are the same either way. The memo keeps
+    /// the cell's text with its comma.
     #[inline(always)]
-    fn fixed_memo<const D: usize>(&mut self, v: f64, memo: &mut CellMemo) {
+    fn cell_memo<const D: usize>(&mut self, v: f64, memo: &mut CellMemo) {
         let Some(n) = scaled::<D>(v) else {
-            self.bytes(b"nan");
+            self.bytes(b"nan,");
             return;
         };
         if memo.len > 0 && memo.n == n {
@@ -120,7 +121,7 @@ impl Cells<'_> {
             return;
         }
         let start = self.pos;
-        self.scaled_int::<D>(n);
+        self.scaled_int::<D, true>(n);
         let len = self.pos - start;
         // The row buffer has room past the cell (MAX_ROW); every cell text
         // fits the memo, but a longer one would just not be kept.
@@ -130,9 +131,9 @@ impl Cells<'_> {
     }
 
     /// The scaled, rounded value `n` = round(v · 10^D) written as `n / 10^D`
-    /// with exactly `D` decimals.
+    /// with exactly `D` decimals, then a comma when `COMMA`.
     #[inline(always)]
-    fn scaled_int<const D: usize>(&mut self, n: i64) {
+    fn scaled_int<const D: usize, const COMMA: bool>(&mut self, n: i64) {
         // The sign written unconditionally, kept only when negative (no
         // branch to mispredict on values that hover around zero).
         self.b[self.pos] = b'-';
@@ -149,10 +150,21 @@ impl Cells<'_> {
             let ni = nd - D;
             self.put8(v, ni);
             if D > 0 {
-                self.byte(b'.');
-                self.put8(v >> (8 * ni), D);
+                // The point and the D decimals (and the comma, when it
+                // fits) in one 8-byte store.
+                let frac = ((v >> (8 * ni)) << 8) | u64::from(b'.');
+                if COMMA && D <= 6 {
+                    self.put8(frac | (u64::from(b',') << (8 * (D + 1))), D + 2);
+                    return;
+                }
+                self.put8(frac, D + 1);
             }
-        } else if n < 10_000_000_000_000_000 {
+            if COMMA {
+                self.byte(b',');
+            }
+            return;
+        }
+        if n < 10_000_000_000_000_000 {
             let raw = digits16(n);
             let nd = (16 - (raw.trailing_zeros() / 8) as usize).max(D + 1);
             let v = (raw + ASCII_ZEROS) >> (8 * (16 - nd));
@@ -164,6 +176,9 @@ impl Cells<'_> {
             }
         } else {
             self.digits(n, D); // beyond 16 digits: never in practice
+        }
+        if COMMA {
+            self.byte(b',');
         }
     }
 
@@ -196,15 +211,10 @@ impl Cells<'_> {
     /// A fixed-point cell and its comma.
     #[inline(always)]
     fn cell<const D: usize>(&mut self, v: f64) {
-        self.fixed::<D>(v);
-        self.byte(b',');
-    }
-
-    /// A memoized fixed-point cell ([`Cells::fixed_memo`]) and its comma.
-    #[inline(always)]
-    fn cell_memo<const D: usize>(&mut self, v: f64, memo: &mut CellMemo) {
-        self.fixed_memo::<D>(v, memo);
-        self.byte(b',');
+        match scaled::<D>(v) {
+            Some(n) => self.scaled_int::<D, true>(n),
+            None => self.bytes(b"nan,"),
+        }
     }
 }
 
@@ -222,7 +232,7 @@ fn scaled<const D: usize>(v: f64) -> Option<i64> {
 }
 
 /// Bytes of cell text a [`CellMemo`] keeps: the longest cell, sign, 19
-/// digits and the point (21, from `Cells::digits`), fits.
+/// digits, the point and the comma (22, from `Cells::digits`), fits.
 const MEMO_TEXT: usize = 24;
 
 /// The last text written for one column: its scaled value and bytes.
@@ -364,23 +374,23 @@ impl<W: Write> EstimatesCsv<W> {
             b.cell::<4>(a.to_degrees());
         }
         let [gb, ab, ps, vs, atts] = &mut self.memo;
-        for (v, m) in e.gyro_bias_radps.iter().zip(gb) {
+        for (v, m) in e.gyro_bias_radps.as_slice().iter().zip(gb) {
             b.cell_memo::<7>(*v, m);
         }
-        for (v, m) in e.accel_bias_mps2.iter().zip(ab) {
+        for (v, m) in e.accel_bias_mps2.as_slice().iter().zip(ab) {
             b.cell_memo::<5>(*v, m);
         }
         if e.pos_ned_m.is_some() {
-            for (v, m) in e.pos_std_ned_m.iter().zip(ps) {
+            for (v, m) in e.pos_std_ned_m.as_slice().iter().zip(ps) {
                 b.cell_memo::<4>(*v, m);
             }
         } else {
             b.bytes(b",,,");
         }
-        for (v, m) in e.vel_std_ned_mps.iter().zip(vs) {
+        for (v, m) in e.vel_std_ned_mps.as_slice().iter().zip(vs) {
             b.cell_memo::<4>(*v, m);
         }
-        for (v, m) in e.att_std_rpy_rad.iter().zip(atts) {
+        for (v, m) in e.att_std_rpy_rad.as_slice().iter().zip(atts) {
             b.cell_memo::<4>(v.to_degrees(), m);
         }
         b.uint(u64::from(e.reset_counter));
