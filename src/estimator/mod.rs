@@ -260,6 +260,7 @@ impl Estimator {
         self.gps.speed_meaning.describe()
     }
 
+    /// Magnetometer fusion windows found disturbed (heading-only or skipped).
     pub fn mag_disturbed(&self) -> u64 {
         self.mag.disturbed
     }

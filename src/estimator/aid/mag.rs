@@ -158,7 +158,7 @@ pub fn field_consistent(m_n_measured: &Vector3<f64>, model: &EarthField, o: &Mag
 pub struct MagAid {
     pub status_3d: AidStatus,
     pub status_heading: AidStatus,
-    /// Samples found disturbed (fused heading-only or skipped).
+    /// Fusion windows found disturbed (fused heading-only or skipped).
     pub disturbed: u64,
     opts: MagOptions,
     gate: Gate,
