@@ -24,6 +24,14 @@ fn recorded(sc: &Scenario, flavour: Flavour) -> Recorded {
     Recorded { dir, tlog, truth }
 }
 
+/// The survey (PX4 flavour) with one scripted fault, and its recording.
+fn survey_with(fault: Fault) -> (Scenario, Recorded) {
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.faults.push(fault);
+    let rec = recorded(&sc, Flavour::Px4);
+    (sc, rec)
+}
+
 impl Recorded {
     /// Replay with `cfg` into `name` (in the directory) and score it.
     fn replay_and_score(&self, cfg: &Config, name: &str) -> (ScoreReport, ReplayReport, PathBuf) {
@@ -312,13 +320,11 @@ fn a_gps_jump_held_longer_than_reset_after_s_resets_to_gps_and_is_counted() {
     // rejected by the gate at first, then, after `gps.reset_after_s` (7 s)
     // of rejections, the position is reset to the GPS (counted and shown in
     // the summary); when the jump ends, the same again back to the truth.
-    let mut sc = Scenario::load("survey").unwrap();
-    sc.faults.push(Fault::GpsJump {
+    let (sc, rec) = survey_with(Fault::GpsJump {
         start_s: 100.0,
         end_s: 120.0,
         offset_ned_m: [25.0, -10.0, 0.0],
     });
-    let rec = recorded(&sc, Flavour::Px4);
     let cfg = Config::embedded_default();
     let (_, rep, est) = rec.replay_and_score(&cfg, "est.csv");
     println!("{rep}");
@@ -346,13 +352,11 @@ fn a_baro_step_rejected_for_reset_after_s_resets_the_baro_bias_and_is_counted() 
     // bias random walk keeps the gate shut for minutes and the vertical
     // channel runs on GPS height alone (measured: v_D 0.009 with, 0.033 m/s
     // without; vpos 0.75 / 1.14 m).
-    let mut sc = Scenario::load("survey").unwrap();
-    sc.faults.push(Fault::BaroStep {
+    let (_, rec) = survey_with(Fault::BaroStep {
         start_s: 100.0,
         end_s: 1000.0,
         offset_m: 4.0,
     });
-    let rec = recorded(&sc, Flavour::Px4);
     let cfg = Config::embedded_default();
     let (with, rep, _) = rec.replay_and_score(&cfg, "with.csv");
     println!("{rep}\n{with}");
