@@ -80,6 +80,12 @@ impl AidStatus {
             None => f64::INFINITY,
         }
     }
+
+    /// Seconds of the current run of consecutive rejections (0 if none).
+    pub fn rejecting_for_s(&self, now_us: u64) -> f64 {
+        self.rejecting_since_us
+            .map_or(0.0, |t| now_us.saturating_sub(t) as f64 * 1e-6)
+    }
 }
 
 /// Gate thresholds on the normalized innovation squared `yᵀS⁻¹y`, for 1–3
@@ -384,6 +390,17 @@ mod tests {
         assert_eq!(o, Outcome::Rejected);
         assert_eq!(st.rejected, 1);
         assert_eq!(st.rejecting_since_us, Some(2));
+    }
+
+    #[test]
+    fn a_run_of_rejections_is_timed_from_its_first_and_ends_with_a_fusion() {
+        let mut st = AidStatus::new("t");
+        assert_eq!(st.rejecting_for_s(5_000_000), 0.0);
+        st.record(Outcome::Rejected, 1_000_000);
+        st.record(Outcome::Rejected, 3_000_000);
+        assert_eq!(st.rejecting_for_s(4_500_000), 3.5);
+        st.record(Outcome::Fused, 5_000_000);
+        assert_eq!(st.rejecting_for_s(6_000_000), 0.0);
     }
 
     /// A deterministic xorshift in [−0.5, 0.5): no dependency, reproducible.

@@ -84,13 +84,27 @@ pub struct BaroAid {
     pub status: AidStatus,
     opts: BaroOptions,
     gate: Gate,
-    /// The altitudes (ISA, m) since the last fusion, and whether any of
-    /// them was near the ground / all of them had the bias observable.
+    /// The altitudes (ISA, m) since the last fusion, and their flags.
     window: SampleWindow<f64>,
-    window_near_ground: bool,
-    window_bias_observable: bool,
+    window_flags: WindowFlags,
     /// Resets after a long rejection (see the module doc).
     pub resets: u64,
+}
+
+/// Of the samples in a window: near the ground if any sample was, the bias
+/// observable only if it was for all (after a break in the stream they
+/// include the sample that opens the next window).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct WindowFlags {
+    near_ground: bool,
+    bias_observable: bool,
+}
+
+impl WindowFlags {
+    const EMPTY: WindowFlags = WindowFlags {
+        near_ground: false,
+        bias_observable: true,
+    };
 }
 
 /// What one baro sample led to.
@@ -111,16 +125,14 @@ impl BaroAid {
             opts: opts.clone(),
             gate: Gate::from_sigma(opts.gate_sigma),
             window: SampleWindow::new(opts.fuse_rate_hz, 0.0),
-            window_near_ground: false,
-            window_bias_observable: true,
+            window_flags: WindowFlags::EMPTY,
             resets: 0,
         }
     }
 
     pub fn clear(&mut self) {
         self.window.clear();
-        self.window_near_ground = false;
-        self.window_bias_observable = true;
+        self.window_flags = WindowFlags::EMPTY;
     }
 
     /// Add one sample; fuse the window's mean when the sample closes it.
@@ -152,15 +164,12 @@ impl BaroAid {
                 return None;
             }
         };
-        // The flags of the window: near the ground if any sample was, the
-        // bias observable only if it was for all (after a break in the
-        // stream they include the sample that opens the next window).
-        self.window_near_ground |= in_ground_effect;
-        self.window_bias_observable &= bias_observable;
+        self.window_flags.near_ground |= in_ground_effect;
+        self.window_flags.bias_observable &= bias_observable;
         let mean = self.window.push(alt, s.time_us)?;
-        let (near_ground, bias_observable) = (self.window_near_ground, self.window_bias_observable);
-        (self.window_near_ground, self.window_bias_observable) = (false, true);
-        let sigma = measurement_sigma_m(&self.opts, near_ground, mean.count);
+        let flags = std::mem::replace(&mut self.window_flags, WindowFlags::EMPTY);
+        let bias_observable = flags.bias_observable;
+        let sigma = measurement_sigma_m(&self.opts, flags.near_ground, mean.count);
         // Innovation and Jacobian at the height of the window's mean time,
         // correction now (the delayed-measurement approximation, as for GPS).
         let mut x = core.x;
@@ -168,11 +177,9 @@ impl BaroAid {
         let meas = baro_measurement(mean.value, &x, alt_ref, sigma);
         let frozen: &[usize] = if bias_observable { &[] } else { &[BBARO] };
         let outcome = core.fuse(&meas, &self.gate, frozen, &mut self.status, s.time_us);
-        let rejected_for_s = self
-            .status
-            .rejecting_since_us
-            .map_or(0.0, |t0| s.time_us.saturating_sub(t0) as f64 * 1e-6);
-        if outcome == Outcome::Rejected && rejected_for_s >= self.opts.reset_after_s {
+        if outcome == Outcome::Rejected
+            && self.status.rejecting_for_s(s.time_us) >= self.opts.reset_after_s
+        {
             return Some(self.reset(core, meas.innovation[0], bias_observable, sigma));
         }
         Some(BaroEvent::Fusion(outcome))
