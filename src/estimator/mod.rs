@@ -1065,7 +1065,6 @@ fn lag_adjusted_mag(o: &EstimatorOptions) -> options::MagOptions {
     m
 }
 
-/// States frozen by configuration (sensors disabled, optional states off).
 /// The 1σ a start gives the attitude, velocity, position and gyro bias
 /// (from the alignment at rest, or an air start's priors).
 pub(crate) struct StartStd {
@@ -1098,6 +1097,7 @@ pub(crate) fn initial_std(o: &EstimatorOptions, start: &StartStd) -> [f64; N] {
     sd
 }
 
+/// States frozen by configuration (sensors disabled, optional states off).
 fn configured_mask(o: &EstimatorOptions) -> StateMask {
     let mut m = StateMask::all();
     if !o.imu.estimate_accel_bias {
@@ -1193,6 +1193,16 @@ fn new_core(o: &EstimatorOptions, mask: StateMask) -> Core {
 mod tests {
     use super::*;
 
+    /// An IMU sample at rest, level (200 Hz streams in these tests).
+    fn imu_at_rest(time_us: u64) -> Sample {
+        Sample::Imu(ImuSample {
+            time_us,
+            accel_mps2: Vector3::new(0.0, 0.0, -9.81),
+            gyro_radps: Vector3::zeros(),
+            temperature_c: None,
+        })
+    }
+
     /// At rest for `rest_s` (200 Hz IMU, 50 Hz baro and mag, no GPS), then
     /// the baro reads `step_m` higher for `step_s`: (baro resets, reset
     /// counter, the estimate's height above the start at the end, m).
@@ -1208,14 +1218,7 @@ mod tests {
         let mut last = None;
         for k in 0..(total_s * 200.0) as u64 {
             let t = 1_000_000 + k * 5_000;
-            last = est
-                .process(&Sample::Imu(ImuSample {
-                    time_us: t,
-                    accel_mps2: Vector3::new(0.0, 0.0, -9.81),
-                    gyro_radps: Vector3::zeros(),
-                    temperature_c: None,
-                }))
-                .or(last);
+            last = est.process(&imu_at_rest(t)).or(last);
             if k % 4 == 0 {
                 let stepped = (k as f64 / 200.0) >= rest_s;
                 est.process(&Sample::Baro(crate::sample::BaroSample {
@@ -1257,16 +1260,8 @@ mod tests {
     fn a_negative_variance_resets_the_estimator_with_its_reason() {
         let opts = crate::config::Config::embedded_default().estimator_options();
         let mut est = Estimator::new(&opts);
-        let imu = |t: u64| {
-            Sample::Imu(ImuSample {
-                time_us: t,
-                accel_mps2: Vector3::new(0.0, 0.0, -9.81),
-                gyro_radps: Vector3::zeros(),
-                temperature_c: None,
-            })
-        };
-        est.process(&imu(1_000_000));
-        est.process(&imu(1_005_000));
+        est.process(&imu_at_rest(1_000_000));
+        est.process(&imu_at_rest(1_005_000));
         assert_eq!(est.counters.resets, 0);
         // Finite, but not a variance: P has lost its structure. (The guard
         // runs after every sample; an IMU sample while waiting returns
