@@ -501,6 +501,53 @@ mod tests {
         }
     }
 
+    /// `Cells::cell::<D>` (the point and comma stored with the decimals).
+    fn cell_text(v: f64, d: u32) -> String {
+        let mut b = [0u8; 64];
+        let mut c = Cells { b: &mut b, pos: 0 };
+        match d {
+            0 => c.cell::<0>(v),
+            1 => c.cell::<1>(v),
+            2 => c.cell::<2>(v),
+            3 => c.cell::<3>(v),
+            4 => c.cell::<4>(v),
+            5 => c.cell::<5>(v),
+            6 => c.cell::<6>(v),
+            7 => c.cell::<7>(v),
+            8 => c.cell::<8>(v),
+            _ => c.cell::<9>(v),
+        }
+        let n = c.pos;
+        String::from_utf8(b[..n].to_vec()).unwrap()
+    }
+
+    #[test]
+    fn a_cell_is_the_reference_text_and_a_comma() {
+        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+        for i in 0..200_000u32 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let mantissa = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let v = mantissa * 10f64.powi((i % 23) as i32 - 12);
+            let d = i % 10;
+            assert_eq!(
+                cell_text(v, d),
+                reference(v, d) + ",",
+                "{v:e}, {d} decimals"
+            );
+        }
+        for v in [0.0, -0.5, 9.999_999_999, 1e17, 9.2e18, f64::NAN] {
+            for d in 0..10 {
+                assert_eq!(
+                    cell_text(v, d),
+                    reference(v, d) + ",",
+                    "{v:e}, {d} decimals"
+                );
+            }
+        }
+    }
+
     #[test]
     fn memoized_cells_write_the_same_text_as_formatting_each_time() {
         // Runs of repeated values, values that round to the memo's text,
