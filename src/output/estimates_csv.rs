@@ -14,8 +14,13 @@ pub const HEADER: &str = "time_usec,state,lat_deg,lon_deg,alt_m,x_m,y_m,z_m,vn,v
 /// formatted straight into this buffer: no per-cell or per-row calls).
 const OUT_CAPACITY: usize = 256 * 1024;
 /// Room kept for one row: 34 cells of at most 21 characters and a comma
-/// (sign, 19 digits, point), and the state name.
+/// (sign, 19 digits, point), and the state name. A power of two: the row
+/// cursor is taken modulo it (see [`Cells::at`]).
 const MAX_ROW: usize = 1024;
+/// The row buffer: a row, and room past its end for the widest fixed-size
+/// store (a 24-byte memoized cell) at any cursor below `MAX_ROW`.
+const ROW_BUF: usize = MAX_ROW + 32;
+const _: () = assert!(MAX_ROW.is_power_of_two() && 34 * 22 + 20 < MAX_ROW);
 /// `10^d` for the decimals used; exact in f64 (the same values `powi` gives).
 const POW10_F64: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
 /// "00", "01", … "99": two digits per division.
@@ -35,22 +40,32 @@ pub struct EstimatesCsv<W: Write> {
     memo: Memos,
 }
 
-/// A cursor formatting cells into a byte slice with room for a whole row.
+/// A cursor formatting cells into a buffer with room for a whole row.
 struct Cells<'a> {
-    b: &'a mut [u8],
+    b: &'a mut [u8; ROW_BUF],
     pos: usize,
 }
 
 impl Cells<'_> {
+    /// Where the next byte goes: the cursor, which a row never takes to
+    /// `MAX_ROW` (the const assertion above), taken modulo `MAX_ROW` so that
+    /// the compiler sees every fixed-size store below land inside the
+    /// buffer and drops the bounds checks (3.6 % of a replay's instructions).
+    #[inline(always)]
+    fn at(&self) -> usize {
+        self.pos & (MAX_ROW - 1)
+    }
+
     #[inline(always)]
     fn byte(&mut self, c: u8) {
-        self.b[self.pos] = c;
+        self.b[self.at()] = c;
         self.pos += 1;
     }
 
     #[inline(always)]
     fn bytes(&mut self, s: &[u8]) {
-        self.b[self.pos..self.pos + s.len()].copy_from_slice(s);
+        let at = self.at();
+        self.b[at..at + s.len()].copy_from_slice(s);
         self.pos += s.len();
     }
 
@@ -59,7 +74,8 @@ impl Cells<'_> {
     fn digits(&mut self, mut n: u64, point: usize) {
         let nd = (n.checked_ilog10().unwrap_or(0) as usize + 1).max(point + 1);
         let total = nd + usize::from(point > 0);
-        let out = &mut self.b[self.pos..self.pos + total];
+        let at = self.at();
+        let out = &mut self.b[at..at + total];
         let mut i = total;
         let mut frac = point;
         // Digits after the point, then the point.
@@ -116,18 +132,19 @@ impl Cells<'_> {
         };
         if memo.len > 0 && memo.n == n {
             let len = usize::from(memo.len);
-            self.b[self.pos..self.pos + MEMO_TEXT].copy_from_slice(&memo.text);
+            let at = self.at();
+            self.b[at..at + MEMO_TEXT].copy_from_slice(&memo.text);
             self.pos += len;
             return;
         }
-        let start = self.pos;
+        let (start, at) = (self.pos, self.at());
         self.scaled_int::<D, true>(n);
         let len = self.pos - start;
         // The row buffer has room past the cell (MAX_ROW); every cell text
         // fits the memo, but a longer one would just not be kept.
         memo.len = if len <= MEMO_TEXT { len as u8 } else { 0 };
         memo.n = n;
-        memo.text.copy_from_slice(&self.b[start..start + MEMO_TEXT]);
+        memo.text.copy_from_slice(&self.b[at..at + MEMO_TEXT]);
     }
 
     /// The scaled, rounded value `n` = round(v · 10^D) written as `n / 10^D`
@@ -136,7 +153,7 @@ impl Cells<'_> {
     fn scaled_int<const D: usize, const COMMA: bool>(&mut self, n: i64) {
         // The sign written unconditionally, kept only when negative (no
         // branch to mispredict on values that hover around zero).
-        self.b[self.pos] = b'-';
+        self.b[self.at()] = b'-';
         self.pos += usize::from(n < 0);
         let n = n.unsigned_abs();
         // The digits of n, most significant first (SWAR), leading zeros
@@ -185,14 +202,16 @@ impl Cells<'_> {
     /// Store 8 bytes (little-endian `v`) at the cursor; advance by `keep`.
     #[inline(always)]
     fn put8(&mut self, v: u64, keep: usize) {
-        self.b[self.pos..self.pos + 8].copy_from_slice(&v.to_le_bytes());
+        let at = self.at();
+        self.b[at..at + 8].copy_from_slice(&v.to_le_bytes());
         self.pos += keep;
     }
 
     /// Store 16 bytes (little-endian `v`) at the cursor; advance by `keep`.
     #[inline(always)]
     fn put16(&mut self, v: u128, keep: usize) {
-        self.b[self.pos..self.pos + 16].copy_from_slice(&v.to_le_bytes());
+        let at = self.at();
+        self.b[at..at + 16].copy_from_slice(&v.to_le_bytes());
         self.pos += keep;
     }
 
@@ -298,7 +317,7 @@ fn round_half_away(x: f64) -> i64 {
 /// `{:.N}`, and just as deterministic. Non-finite values (never produced by
 /// the estimator) are written as `nan`.
 pub fn push_fixed(buf: &mut Vec<u8>, v: f64, decimals: u32) {
-    let mut tmp = [0u8; 64];
+    let mut tmp = [0u8; ROW_BUF];
     let mut c = Cells {
         b: &mut tmp,
         pos: 0,
@@ -325,7 +344,7 @@ impl<W: Write> EstimatesCsv<W> {
         Ok(EstimatesCsv {
             out: Some(out),
             rows: 0,
-            buf: vec![0; OUT_CAPACITY + MAX_ROW],
+            buf: vec![0; OUT_CAPACITY + ROW_BUF],
             len: 0,
             memo: [[CellMemo::EMPTY; 3]; 5],
         })
@@ -336,10 +355,12 @@ impl<W: Write> EstimatesCsv<W> {
     }
 
     pub fn write(&mut self, e: &Estimate) -> io::Result<()> {
-        let mut b = Cells {
-            b: &mut self.buf[self.len..self.len + MAX_ROW],
-            pos: 0,
+        // The buffer is flushed once `len` reaches OUT_CAPACITY: a row's
+        // room always follows (an error, never a panic, if that ever broke).
+        let Some(row) = self.buf[self.len..].first_chunk_mut::<ROW_BUF>() else {
+            return Err(io::Error::other("estimates CSV: row buffer overrun"));
         };
+        let mut b = Cells { b: row, pos: 0 };
         b.uint(e.time_us);
         b.byte(b',');
         b.bytes(e.mode.name().as_bytes());
@@ -503,7 +524,7 @@ mod tests {
 
     /// `Cells::cell::<D>` (the point and comma stored with the decimals).
     fn cell_text(v: f64, d: u32) -> String {
-        let mut b = [0u8; 64];
+        let mut b = [0u8; ROW_BUF];
         let mut c = Cells { b: &mut b, pos: 0 };
         match d {
             0 => c.cell::<0>(v),
@@ -573,8 +594,8 @@ mod tests {
                 v = 0.25;
             }
             for (d, memo) in [(4usize, &mut memo4), (7, &mut memo7)] {
-                let mut plain = [0u8; 64];
-                let mut memoized = [0u8; 64];
+                let mut plain = [0u8; ROW_BUF];
+                let mut memoized = [0u8; ROW_BUF];
                 let mut a = Cells {
                     b: &mut plain,
                     pos: 0,
@@ -612,7 +633,7 @@ mod tests {
             9_999_999_999_999_999,
             u64::MAX,
         ] {
-            let mut tmp = [0u8; 64];
+            let mut tmp = [0u8; ROW_BUF];
             let mut c = Cells {
                 b: &mut tmp,
                 pos: 0,
