@@ -1012,7 +1012,7 @@ impl Estimator {
         let (q_nb, vel, dpos) = if tau != 0.0 {
             let a_n = x.q_nb * (s.accel_mps2 - x.accel_bias_mps2) + self.core.gravity_n;
             (
-                x.q_nb * UnitQuaternion::from_scaled_axis(rate_b * tau),
+                x.q_nb * predict::exp_small(&(rate_b * tau)),
                 x.vel_ned_mps + a_n * tau,
                 x.vel_ned_mps * tau + a_n * (0.5 * tau * tau),
             )

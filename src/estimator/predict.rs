@@ -65,7 +65,7 @@ pub fn integrate_nominal(
     gravity_n: &Vector3<f64>,
 ) -> (Matrix3<f64>, Vector3<f64>) {
     let dt = step.dt_s;
-    let half_body = UnitQuaternion::from_scaled_axis(step.omega_ib_b * (0.5 * dt));
+    let half_body = exp_small(&(step.omega_ib_b * (0.5 * dt)));
     // Exp(ω Δt) = Exp(ω Δt/2)²: one exponential map instead of two.
     let dq_body = half_body * half_body;
     let dq_nav = exp_small(&(-earth_rate_n * dt));
@@ -82,20 +82,20 @@ pub fn integrate_nominal(
     (r_mid, f_n)
 }
 
-/// `Exp(v)` as a unit quaternion; for |v| < 1e-4 rad (the earth's rotation
-/// over an IMU step is ~4e-7 rad) by its series, `(1 − θ²/8, v (1/2 − θ²/48))`,
-/// whose first omitted terms (θ⁴/384, θ⁴/3840) are below 3e-19: exact in
-/// f64, without the square root and sin/cos of the general map.
+/// `Exp(v)` as a unit quaternion, `(cos(θ/2), v sin(θ/2)/θ)` with θ = |v|.
+/// For θ < 0.1 rad (every IMU step: 0.1 rad over half a 200 Hz step is
+/// 40 rad/s) by the Taylor series of both in t = θ², to the t⁴ terms:
+/// `cos(θ/2) = Σ (−t/4)ᵏ / (2k)!` and `sin(θ/2)/θ = ½ Σ (−t/4)ᵏ / (2k+1)!`;
+/// the first omitted terms, t⁵/(4⁵·10!) and t⁵/(2·4⁵·11!), are below 3e-20
+/// there: exact in f64 (the test checks it against nalgebra's map), without
+/// the square root and the sin/cos the general map costs on every sample.
 pub fn exp_small(v: &Vector3<f64>) -> UnitQuaternion<f64> {
-    let theta2 = v.norm_squared();
-    if theta2 < 1e-8 {
-        let xyz = v * (0.5 - theta2 / 48.0);
-        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
-            1.0 - theta2 / 8.0,
-            xyz.x,
-            xyz.y,
-            xyz.z,
-        ))
+    let t = v.norm_squared();
+    if t < 1e-2 {
+        let w = 1.0 - t / 8.0 * (1.0 - t / 48.0 * (1.0 - t / 120.0 * (1.0 - t / 224.0)));
+        let s = 0.5 * (1.0 - t / 24.0 * (1.0 - t / 80.0 * (1.0 - t / 168.0 * (1.0 - t / 288.0))));
+        let xyz = v * s;
+        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, xyz.x, xyz.y, xyz.z))
     } else {
         UnitQuaternion::from_scaled_axis(*v)
     }
@@ -524,13 +524,31 @@ mod tests {
 
     #[test]
     fn small_angle_exponential_equals_the_general_map() {
-        for k in 0..100 {
-            let s = 10f64.powi(-(k % 12) - 5) * (1.0 + 0.01 * k as f64);
-            let v = Vector3::new(0.3, -0.8, 0.52) * s;
+        // |v| from 1e-16 up to the series' limit, 0.1 rad, in every
+        // direction (xorshift64 for uniform numbers in [0, 1)).
+        let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in 0..20_000 {
+            let theta = if k % 2 == 0 {
+                10f64.powf(-16.0 + 15.0 * uniform())
+            } else {
+                0.0999 * uniform()
+            };
+            let dir = Vector3::new(uniform() - 0.5, uniform() - 0.5, uniform() - 0.5);
+            let v = dir.normalize() * theta;
             let (a, b) = (exp_small(&v), UnitQuaternion::from_scaled_axis(v));
-            assert!((a.coords - b.coords).norm() < 3e-16, "{s:e}");
-            assert!((a.norm() - 1.0).abs() < 3e-16);
+            assert!((a.coords - b.coords).amax() < 3e-16, "{theta:e}");
+            assert!((a.norm() - 1.0).abs() < 3e-16, "{theta:e}");
         }
+        // The tolerance would catch a series one term short: the cosine's
+        // t⁴ term at θ = 0.0995 rad.
+        let t: f64 = 0.0995 * 0.0995;
+        assert!(t.powi(4) / 10_321_920.0 > 3e-16);
         let v = Vector3::new(0.3, 0.2, -0.1);
         assert_eq!(exp_small(&v), UnitQuaternion::from_scaled_axis(v));
         assert_eq!(exp_small(&Vector3::zeros()), UnitQuaternion::identity());
