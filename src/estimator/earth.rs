@@ -88,22 +88,7 @@ impl Geodetic {
                 alt_m: -WGS84_A,
             };
         }
-        let mut rho = r * (1.0 - WGS84_E2);
-        let mut alt = 0.0;
-        for _ in 0..5 {
-            let inv = 1.0 / (rho * rho + p.z * p.z).sqrt();
-            let (sl, cl) = (p.z * inv, rho * inv);
-            let w = (1.0 - WGS84_E2 * sl * sl).sqrt();
-            let n = WGS84_A / w;
-            alt = r * cl + p.z * sl - WGS84_A * w;
-            let next = r * (1.0 - WGS84_E2 * n / (n + alt));
-            // Converged (to a few ulps; usually after 2–3 iterations).
-            let done = (next - rho).abs() <= 1e-15 * rho;
-            rho = next;
-            if done {
-                break;
-            }
-        }
+        let (rho, alt) = bowring(p.z, r, 1.0 - WGS84_E2);
         Geodetic {
             lat_rad: p.z.atan2(rho),
             lon_rad: lon,
@@ -129,6 +114,58 @@ impl Geodetic {
     }
 }
 
+/// Bowring's iteration for the point at distance `r` from the axis and
+/// height `z` above the equatorial plane, from `ρ = r k0`: returns ρ, where
+/// the latitude is the direction of `(ρ, z)`, and the height (see
+/// [`Geodetic::from_ecef`]). `k0 = 1 − e²` starts anywhere; `1 − e² N/(N+h)`
+/// at a nearby point starts one or two iterations closer.
+fn bowring(z: f64, r: f64, k0: f64) -> (f64, f64) {
+    let mut rho = r * k0;
+    let mut alt = 0.0;
+    for _ in 0..5 {
+        let inv = 1.0 / (rho * rho + z * z).sqrt();
+        let (sl, cl) = (z * inv, rho * inv);
+        let w = (1.0 - WGS84_E2 * sl * sl).sqrt();
+        let n = WGS84_A / w;
+        alt = r * cl + z * sl - WGS84_A * w;
+        let next = r * (1.0 - WGS84_E2 * n / (n + alt));
+        // Converged (to a few ulps; usually after 2–3 iterations).
+        let done = (next - rho).abs() <= 1e-15 * rho;
+        rho = next;
+        if done {
+            break;
+        }
+    }
+    (rho, alt)
+}
+
+/// `atan2(y, x)` for a direction close to +x (the angle between a point and
+/// a local frame's origin, seen from the earth's axis or centre): for
+/// |y/x| < 2e-3 (13 km) by the series `t − t³/3 + t⁵/5` in t = y/x, whose
+/// first omitted term, t⁷/7, is below 2e-20 rad there (1e-17 of the angle:
+/// exact in f64); the library `atan2` otherwise.
+fn atan2_near_x(y: f64, x: f64) -> f64 {
+    if x > 0.0 && y.abs() < 2e-3 * x {
+        let t = y / x;
+        let t2 = t * t;
+        t * (1.0 - t2 * (1.0 / 3.0 - t2 / 5.0))
+    } else {
+        y.atan2(x)
+    }
+}
+
+/// A longitude within (−π, π], as `atan2` gives it (`a` within 2π of it).
+fn within_pi(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    if a > PI {
+        a - 2.0 * PI
+    } else if a <= -PI {
+        a + 2.0 * PI
+    } else {
+        a
+    }
+}
+
 /// A local NED frame anchored at a geodetic origin; the conversion is exact
 /// (through ECEF), so it stays correct however far the vehicle goes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,14 +173,24 @@ pub struct LocalFrame {
     pub origin: Geodetic,
     origin_ecef: Vector3<f64>,
     r_en: Matrix3<f64>,
+    /// sin, cos of the origin's latitude and longitude.
+    sin_cos_lat: (f64, f64),
+    sin_cos_lon: (f64, f64),
+    /// Bowring's `1 − e² N/(N+h)` at the origin (its starting point nearby).
+    k_origin: f64,
 }
 
 impl LocalFrame {
     pub fn new(origin: Geodetic) -> LocalFrame {
+        let sin_cos_lat = origin.lat_rad.sin_cos();
+        let n = WGS84_A / (1.0 - WGS84_E2 * sin_cos_lat.0 * sin_cos_lat.0).sqrt();
         LocalFrame {
             origin,
             origin_ecef: origin.to_ecef(),
             r_en: origin.rot_ecef_to_ned(),
+            sin_cos_lat,
+            sin_cos_lon: origin.lon_rad.sin_cos(),
+            k_origin: 1.0 - WGS84_E2 * n / (n + origin.alt_m),
         }
     }
 
@@ -157,9 +204,27 @@ impl LocalFrame {
         other.r_en * self.r_en.transpose()
     }
 
-    /// Local NED, m → geodetic.
+    /// Local NED, m → geodetic: [`Geodetic::from_ecef`] (this runs once per
+    /// estimates-CSV row), with Bowring's iteration started at the origin's
+    /// value and the latitude and longitude as the origin's plus the angles
+    /// from it, `atan2(z cos φ₀ − ρ sin φ₀, ρ cos φ₀ + z sin φ₀)` and
+    /// `atan2(y cos λ₀ − x sin λ₀, x cos λ₀ + y sin λ₀)` (the vectors rotated
+    /// back by φ₀ and λ₀), small near the origin: no `atan2` call there.
     pub fn to_geodetic(&self, ned: &Vector3<f64>) -> Geodetic {
-        Geodetic::from_ecef(&(self.origin_ecef + self.r_en.transpose() * ned))
+        let p = self.origin_ecef + self.r_en.transpose() * ned;
+        let r = (p.x * p.x + p.y * p.y).sqrt();
+        if r == 0.0 {
+            return Geodetic::from_ecef(&p); // on the axis: no longitude
+        }
+        let (rho, alt) = bowring(p.z, r, self.k_origin);
+        let ((sl, cl), (so, co)) = (self.sin_cos_lat, self.sin_cos_lon);
+        Geodetic {
+            lat_rad: self.origin.lat_rad + atan2_near_x(p.z * cl - rho * sl, rho * cl + p.z * sl),
+            lon_rad: within_pi(
+                self.origin.lon_rad + atan2_near_x(p.y * co - p.x * so, p.x * co + p.y * so),
+            ),
+            alt_m: alt,
+        }
     }
 }
 
@@ -262,5 +327,52 @@ mod tests {
         assert!((up.z + 10.0).abs() < 1e-6, "{up}");
         let p = Vector3::new(1234.5, -876.25, -55.0);
         assert!((f.to_ned(&f.to_geodetic(&p)) - p).norm() < 1e-6);
+    }
+
+    #[test]
+    fn local_inverse_equals_the_general_inverse_near_and_far() {
+        // Origins at mid latitude, on the antimeridian, near a pole and on
+        // the equator; points from 1 mm to 500 km out (past the series' 13 km
+        // on both sides) and 1 km below to 10 km above.
+        let mut state: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (lat, lon) in [
+            (47.4, 8.5),
+            (-33.9, 180.0),
+            (-12.0, -179.99),
+            (89.9, 30.0),
+            (0.0, 0.0),
+        ] {
+            let f = LocalFrame::new(Geodetic::from_deg(lat, lon, 450.0));
+            for _ in 0..5_000 {
+                let d = 10f64.powf(-3.0 + 8.7 * uniform());
+                let bearing = 2.0 * std::f64::consts::PI * uniform();
+                let ned = Vector3::new(
+                    d * bearing.cos(),
+                    d * bearing.sin(),
+                    -10_000.0 + 11_000.0 * uniform(),
+                );
+                let (a, b) = (
+                    f.to_geodetic(&ned),
+                    Geodetic::from_ecef(&(f.origin_ecef + f.r_en.transpose() * ned)),
+                );
+                assert!(
+                    (a.lat_rad - b.lat_rad).abs() < 1e-15,
+                    "lat at {lat} {lon} {ned}"
+                );
+                let dlon = (a.lon_rad - b.lon_rad).abs();
+                assert!(
+                    dlon < 1e-15 || (dlon - 2.0 * std::f64::consts::PI).abs() < 1e-15,
+                    "lon at {lat} {lon} {ned}"
+                );
+                assert!((-std::f64::consts::PI..=std::f64::consts::PI).contains(&a.lon_rad));
+                assert!((a.alt_m - b.alt_m).abs() < 1e-8, "alt at {lat} {lon} {ned}");
+            }
+        }
     }
 }
