@@ -12,7 +12,9 @@ use anyhow::Context;
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::config::Config;
-use crate::estimator::{Estimate, Estimator, NavMode, ResetReason};
+use crate::estimator::{
+    Estimate, Estimator, EstimatorCounters, MIN_IMU_RATE_HZ, NavMode, ResetReason,
+};
 use crate::output::estimates_csv::EstimatesCsv;
 use crate::pipeline::{Event, Summary, replay_file};
 use crate::sample::AutopilotEstimate;
@@ -32,6 +34,8 @@ pub struct ReplayReport {
     /// What GPS_RAW_INT `vel` was read as (ground or 3-D speed), and how.
     pub gps_speed: String,
     pub unobservable: Vec<&'static str>,
+    /// What the estimator counted (IMU rate, dropped and non-finite samples).
+    pub counters: EstimatorCounters,
     pub compare: Option<Comparison>,
 }
 
@@ -142,6 +146,7 @@ pub fn run_replay(
         baro_resets: est.baro_resets(),
         gps_speed: est.gps_speed_meaning(),
         unobservable: est.unobservable_states().to_vec(),
+        counters: est.counters,
         compare: compare.then(|| compare_with_autopilot(&ours, &refs)),
     })
 }
@@ -237,6 +242,23 @@ impl fmt::Display for ReplayReport {
             "  baro resets         {} (bias, or without GPS height the height, reset after rejecting the baro for baro.reset_after_s)",
             self.baro_resets
         )?;
+        let c = &self.counters;
+        writeln!(
+            f,
+            "  IMU                 {} samples, {}; {} gaps > 1 s (reset), {} not after the previous (dropped); {} non-finite samples of any sensor (dropped)",
+            c.imu_samples,
+            c.imu_rate_hz()
+                .map_or("no interval".to_string(), |r| format!("{r:.1} Hz mean")),
+            c.imu_gaps,
+            c.imu_nonpositive_dt,
+            c.nonfinite_inputs
+        )?;
+        if c.imu_too_slow() {
+            writeln!(
+                f,
+                "  WARNING             the IMU is below {MIN_IMU_RATE_HZ} Hz: too slow to integrate the motion between samples (attitude and velocity poor, σ optimistic); stream it at ≥ 50 Hz"
+            )?;
+        }
         if !self.unobservable.is_empty() {
             writeln!(
                 f,

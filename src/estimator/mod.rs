@@ -64,6 +64,13 @@ use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
 const MAX_IMU_GAP_S: f64 = 1.0;
 /// Gaps longer than this are integrated in sub-steps of at most this, s.
 const MAX_IMU_STEP_S: f64 = 0.02;
+/// Below this mean IMU rate the strapdown integration misses the motion
+/// between samples (a 25 Hz stream of a vehicle turning at 1 rad/s moves
+/// 2.3° between samples): warned once, shown in the summaries, Hz.
+pub const MIN_IMU_RATE_HZ: f64 = 25.0;
+/// The mean rate is judged after this many intervals and this long.
+const IMU_RATE_MIN_INTERVALS: u64 = 20;
+const IMU_RATE_MIN_SPAN_S: f64 = 2.0;
 /// A take-off or landing passes through the rotor-wash zone within this long
 /// after the last rest, µs.
 const GROUND_EFFECT_MAX_US: u64 = 5_000_000;
@@ -79,6 +86,26 @@ pub struct EstimatorCounters {
     pub estimates: u64,
     /// Local-origin moves on long flights (`filter.reanchor_distance_m`).
     pub reanchors: u64,
+    /// IMU intervals integrated (gaps and non-increasing stamps excluded)
+    /// and their total, s: the mean IMU rate.
+    pub imu_intervals: u64,
+    pub imu_interval_sum_s: f64,
+}
+
+impl EstimatorCounters {
+    /// Mean rate of the IMU samples integrated, Hz (`None` before two).
+    pub fn imu_rate_hz(&self) -> Option<f64> {
+        (self.imu_intervals > 0 && self.imu_interval_sum_s > 0.0)
+            .then(|| self.imu_intervals as f64 / self.imu_interval_sum_s)
+    }
+
+    /// Whether the IMU is known to arrive too slowly to integrate
+    /// (below [`MIN_IMU_RATE_HZ`] over enough samples to tell).
+    pub fn imu_too_slow(&self) -> bool {
+        self.imu_intervals >= IMU_RATE_MIN_INTERVALS
+            && self.imu_interval_sum_s >= IMU_RATE_MIN_SPAN_S
+            && self.imu_rate_hz().is_some_and(|r| r < MIN_IMU_RATE_HZ)
+    }
 }
 
 /// Why the estimator was reset.
@@ -138,6 +165,8 @@ pub struct Estimator {
     reset_counter: u8,
     pub counters: EstimatorCounters,
     last_reset: Option<ResetReason>,
+    /// The too-slow-IMU warning was given (once per run, not per reset).
+    warned_slow_imu: bool,
 }
 
 impl Estimator {
@@ -194,6 +223,7 @@ impl Estimator {
             reset_counter: 0,
             counters: EstimatorCounters::default(),
             last_reset: None,
+            warned_slow_imu: false,
         };
         // With GPS the location is unknown until the first fix: no model
         // (the field is then not checked against one, the earth-field state
@@ -375,6 +405,7 @@ impl Estimator {
             return None;
         }
         self.last_imu = Some(*s);
+        self.count_imu_interval(dt);
         self.rest.push(s.time_us, s.gyro_radps, s.accel_mps2);
         // The window statistics, once per sample, for every rest decision.
         let stats = self.rest.stats();
@@ -413,6 +444,25 @@ impl Estimator {
         }
         self.counters.estimates += 1;
         Some(self.estimate(s))
+    }
+
+    /// Count an integrated IMU interval; warn once when the stream proves
+    /// too slow for a strapdown integration.
+    fn count_imu_interval(&mut self, dt: f64) {
+        let c = &mut self.counters;
+        let known_before = c.imu_too_slow();
+        c.imu_intervals += 1;
+        c.imu_interval_sum_s += dt;
+        if !known_before && c.imu_too_slow() && !self.warned_slow_imu {
+            self.warned_slow_imu = true;
+            warn!(
+                "IMU samples arrive at {:.1} Hz, below {MIN_IMU_RATE_HZ} Hz: the motion between \
+                 samples is not integrated, so attitude and velocity will be poor and their σ \
+                 optimistic; stream the IMU at ≥ 50 Hz (PX4: HIGHRES_IMU, ArduPilot: SRn_RAW_SENS \
+                 or `output.request_streams`)",
+                c.imu_rate_hz().unwrap_or(0.0)
+            );
+        }
     }
 
     /// A recent (≤ 1 s) 3-D fix with a valid velocity faster than
@@ -1275,5 +1325,26 @@ mod tests {
         assert_eq!(est.counters.resets, 1);
         assert_eq!(est.last_reset(), Some(ResetReason::NonFinite));
         assert!((0..N).all(|i| est.core.p[(i, i)] >= 0.0));
+    }
+
+    #[test]
+    fn an_imu_below_25_hz_is_counted_as_too_slow_and_50_hz_is_not() {
+        let opts = crate::config::Config::embedded_default().estimator_options();
+        let rate_after = |hz: u64, seconds: u64| {
+            let mut est = Estimator::new(&opts);
+            let step = 1_000_000 / hz;
+            for k in 0..hz * seconds {
+                est.process(&imu_at_rest(1_000_000 + k * step));
+            }
+            est.counters
+        };
+        let slow = rate_after(10, 5);
+        assert!((slow.imu_rate_hz().unwrap() - 10.0).abs() < 1e-9);
+        assert!(slow.imu_too_slow());
+        // Not judged on too few samples (1 s of a 10 Hz stream).
+        assert!(!rate_after(10, 1).imu_too_slow());
+        let ok = rate_after(50, 5);
+        assert!((ok.imu_rate_hz().unwrap() - 50.0).abs() < 1e-9);
+        assert!(!ok.imu_too_slow());
     }
 }
