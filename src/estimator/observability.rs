@@ -77,7 +77,11 @@ pub fn analyze_scaled(segments: &[(DMatrix<f64>, DMatrix<f64>)], scales: &[f64])
             row /= norm;
         }
     }
-    let svd = o.svd(false, true);
+    // O = Q R with Q's columns orthonormal: O and the n×n R have the same
+    // singular values and right singular vectors, and R's SVD is far
+    // cheaper than that of the (segments·n·m)×n stack.
+    let r = if o.nrows() > n { o.qr().r() } else { o };
+    let svd = r.svd(false, true);
     let v_t = svd.v_t.expect("requested V");
     let smax = svd.singular_values.iter().cloned().fold(0.0, f64::max);
     let tol = smax * 1e-7 * n as f64;
