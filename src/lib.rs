@@ -23,6 +23,8 @@ pub mod pipeline;
 pub mod replay;
 pub mod sample;
 pub mod status_line;
+#[cfg(test)]
+pub(crate) mod test_rng;
 pub mod timeline;
 pub mod timesync;
 pub mod tlog;

@@ -8,6 +8,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::aid::wrap_pi;
+
 /// Semi-major axis, m.
 pub const WGS84_A: f64 = 6_378_137.0;
 /// Flattening.
@@ -154,18 +156,6 @@ fn atan2_near_x(y: f64, x: f64) -> f64 {
     }
 }
 
-/// A longitude within (−π, π], as `atan2` gives it (`a` within 2π of it).
-fn within_pi(a: f64) -> f64 {
-    use std::f64::consts::PI;
-    if a > PI {
-        a - 2.0 * PI
-    } else if a <= -PI {
-        a + 2.0 * PI
-    } else {
-        a
-    }
-}
-
 /// A local NED frame anchored at a geodetic origin; the conversion is exact
 /// (through ECEF), so it stays correct however far the vehicle goes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -220,7 +210,7 @@ impl LocalFrame {
         let ((sl, cl), (so, co)) = (self.sin_cos_lat, self.sin_cos_lon);
         Geodetic {
             lat_rad: self.origin.lat_rad + atan2_near_x(p.z * cl - rho * sl, rho * cl + p.z * sl),
-            lon_rad: within_pi(
+            lon_rad: wrap_pi(
                 self.origin.lon_rad + atan2_near_x(p.y * co - p.x * so, p.x * co + p.y * so),
             ),
             alt_m: alt,
@@ -334,13 +324,7 @@ mod tests {
         // Origins at mid latitude, on the antimeridian, near a pole and on
         // the equator; points from 1 mm to 500 km out (past the series' 13 km
         // on both sides) and 1 km below to 10 km above.
-        let mut state: u64 = 0x2545_F491_4F6C_DD1D;
-        let mut uniform = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::test_rng::XorShift64::new(0x2545_F491_4F6C_DD1D);
         for (lat, lon) in [
             (47.4, 8.5),
             (-33.9, 180.0),
@@ -350,12 +334,12 @@ mod tests {
         ] {
             let f = LocalFrame::new(Geodetic::from_deg(lat, lon, 450.0));
             for _ in 0..5_000 {
-                let d = 10f64.powf(-3.0 + 8.7 * uniform());
-                let bearing = 2.0 * std::f64::consts::PI * uniform();
+                let d = 10f64.powf(-3.0 + 8.7 * rng.uniform());
+                let bearing = 2.0 * std::f64::consts::PI * rng.uniform();
                 let ned = Vector3::new(
                     d * bearing.cos(),
                     d * bearing.sin(),
-                    -10_000.0 + 11_000.0 * uniform(),
+                    -10_000.0 + 11_000.0 * rng.uniform(),
                 );
                 let (a, b) = (
                     f.to_geodetic(&ned),

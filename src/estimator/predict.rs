@@ -525,21 +525,19 @@ mod tests {
     #[test]
     fn small_angle_exponential_equals_the_general_map() {
         // |v| from 1e-16 up to the series' limit, 0.1 rad, in every
-        // direction (xorshift64 for uniform numbers in [0, 1)).
-        let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
-        let mut uniform = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        // direction.
+        let mut rng = crate::test_rng::XorShift64::new(0x9E37_79B9_7F4A_7C15);
         for k in 0..20_000 {
             let theta = if k % 2 == 0 {
-                10f64.powf(-16.0 + 15.0 * uniform())
+                10f64.powf(-16.0 + 15.0 * rng.uniform())
             } else {
-                0.0999 * uniform()
+                0.0999 * rng.uniform()
             };
-            let dir = Vector3::new(uniform() - 0.5, uniform() - 0.5, uniform() - 0.5);
+            let dir = Vector3::new(
+                rng.uniform() - 0.5,
+                rng.uniform() - 0.5,
+                rng.uniform() - 0.5,
+            );
             let v = dir.normalize() * theta;
             let (a, b) = (exp_small(&v), UnitQuaternion::from_scaled_axis(v));
             assert!((a.coords - b.coords).amax() < 3e-16, "{theta:e}");

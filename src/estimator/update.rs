@@ -403,15 +403,10 @@ mod tests {
         assert_eq!(st.rejecting_for_s(6_000_000), 0.0);
     }
 
-    /// A deterministic xorshift in [−0.5, 0.5): no dependency, reproducible.
+    /// Deterministic uniform numbers in [−0.5, 0.5).
     fn rng(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        }
+        let mut r = crate::test_rng::XorShift64::new(seed);
+        move || r.uniform() - 0.5
     }
 
     fn random_spd(next: &mut impl FnMut() -> f64) -> Cov {

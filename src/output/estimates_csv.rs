@@ -455,6 +455,7 @@ impl<W: Write> Drop for EstimatesCsv<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_rng::{XorShift64, unit};
 
     fn fx(v: f64, d: u32) -> String {
         let mut b = Vec::new();
@@ -494,12 +495,9 @@ mod tests {
 
     #[test]
     fn fixed_formatting_equals_the_reference_on_random_values() {
-        let mut s: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut rng = XorShift64::new(0x2545_F491_4F6C_DD1D);
         for i in 0..200_000u32 {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            let mantissa = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let mantissa = rng.uniform() - 0.5;
             let exp = (i % 23) as i32 - 12;
             let v = mantissa * 10f64.powi(exp);
             let d = i % 10;
@@ -544,12 +542,9 @@ mod tests {
 
     #[test]
     fn a_cell_is_the_reference_text_and_a_comma() {
-        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut rng = XorShift64::new(0x9E37_79B9_7F4A_7C15);
         for i in 0..200_000u32 {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            let mantissa = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let mantissa = rng.uniform() - 0.5;
             let v = mantissa * 10f64.powi((i % 23) as i32 - 12);
             let d = i % 10;
             assert_eq!(
@@ -573,16 +568,14 @@ mod tests {
     fn memoized_cells_write_the_same_text_as_formatting_each_time() {
         // Runs of repeated values, values that round to the memo's text,
         // sign changes, long values and non-finite ones, in sequence.
-        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut rng = XorShift64::new(0x9E37_79B9_7F4A_7C15);
         let mut memo4 = CellMemo::EMPTY;
         let mut memo7 = CellMemo::EMPTY;
         let mut v = 0.0f64;
         for i in 0..50_000u32 {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
+            let s = rng.next_u64();
             match s % 8 {
-                0 => v = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5,
+                0 => v = unit(s) - 0.5,
                 1 => v += 1e-9,
                 2 => v = -v,
                 3 => v *= 1e6,
