@@ -73,9 +73,11 @@ fn replay_survey_with_csv(b: Bencher) {
         });
 }
 
-/// The same, overwriting the previous iteration's CSV: on ext4 truncating a
-/// file that has data and rewriting it starts its writeback at close
-/// (`auto_da_alloc`), which this figure includes.
+/// The same, over the previous iteration's CSV, as a second replay to the
+/// same path does. (Truncating a file that has data, or renaming over it,
+/// makes ext4 write the new one back at close, `auto_da_alloc`; the CSV is
+/// written beside the old file, which is removed before the move: see
+/// `output::output_file`. This bench shows whether that holds.)
 #[divan::bench(sample_count = 10)]
 fn replay_survey_with_csv_overwrite(b: Bencher) {
     let f = flight();

@@ -4,7 +4,6 @@
 //! differences against the autopilot's own estimate recorded in the tlog.
 
 use std::fmt;
-use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
@@ -16,6 +15,7 @@ use crate::estimator::{
     Estimate, Estimator, EstimatorCounters, MIN_IMU_RATE_HZ, NavMode, ResetReason,
 };
 use crate::output::estimates_csv::EstimatesCsv;
+use crate::output::output_file::OutputFile;
 use crate::pipeline::{Event, Summary, replay_file};
 use crate::sample::AutopilotEstimate;
 
@@ -71,7 +71,12 @@ pub fn run_replay(
     let mut est = Estimator::new(&cfg.estimator_options());
     let mut csv = match out {
         Some(p) => Some(EstimatesCsv::new(BufWriter::new(
-            File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+            OutputFile::create(p).with_context(|| {
+                format!(
+                    "cannot create {} (check the directory exists and is writable)",
+                    p.display()
+                )
+            })?,
         ))?),
         None => None,
     };
@@ -81,7 +86,7 @@ pub fn run_replay(
     let mut estimates = 0u64;
     let mut first_nav = None;
     let mut reboots = 0u64;
-    let mut on_estimate = |e: &Estimate, csv: &mut Option<EstimatesCsv<BufWriter<File>>>| {
+    let mut on_estimate = |e: &Estimate, csv: &mut Option<EstimatesCsv<BufWriter<OutputFile>>>| {
         estimates += 1;
         if first_nav.is_none() && e.mode == NavMode::Navigating {
             first_nav = Some(e.time_us);
@@ -120,8 +125,13 @@ pub fn run_replay(
     if let Some(err) = io_error {
         return Err(err).context("writing the estimates CSV");
     }
-    if let Some(w) = csv {
-        w.finish()?;
+    if let (Some(w), Some(out)) = (csv, out) {
+        let file = w
+            .finish()
+            .and_then(|b| b.into_inner().map_err(|e| e.into_error()))
+            .with_context(|| format!("cannot write {}", out.display()))?;
+        file.commit()
+            .with_context(|| format!("cannot move the finished CSV to {}", out.display()))?;
     }
     let aid_lines = est
         .aid_status()

@@ -131,9 +131,32 @@ fn replay_is_deterministic_to_the_byte() {
     let b = rec.dir.path().join("b.csv");
     run_replay(&rec.tlog, &cfg, false, Some(&a), false).unwrap();
     run_replay(&rec.tlog, &cfg, false, Some(&b), false).unwrap();
-    let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
-    assert!(a.len() > 100_000);
-    assert_eq!(a, b);
+    // Over an existing file too (written beside it, then moved into place).
+    run_replay(&rec.tlog, &cfg, false, Some(&b), false).unwrap();
+    let (a_bytes, b_bytes) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert!(a_bytes.len() > 100_000);
+    assert_eq!(a_bytes, b_bytes);
+    // A replay that fails leaves the previous CSV as it was, and no partial file.
+    let missing = rec.dir.path().join("no-such-flight.tlog");
+    let Err(err) = run_replay(&missing, &cfg, false, Some(&b), false) else {
+        panic!("a missing tlog must fail the replay");
+    };
+    assert!(
+        format!("{err:#}").contains("no-such-flight.tlog"),
+        "{err:#}"
+    );
+    assert_eq!(std::fs::read(&b).unwrap(), a_bytes);
+    let partial = std::fs::read_dir(rec.dir.path())
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".partial")
+        })
+        .count();
+    assert_eq!(partial, 0);
 }
 
 #[test]

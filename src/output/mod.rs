@@ -3,4 +3,5 @@
 
 pub mod estimates_csv;
 pub mod odometry;
+pub mod output_file;
 pub mod samples_csv;

@@ -25,12 +25,12 @@
 //! | h_acc_m v_acc_m vel_acc_mps | 3 | mm, mm/s inputs are exact |
 
 use std::fmt::Write as _;
-use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use anyhow::Context;
 
+use super::output_file::OutputFile;
 use crate::config::Config;
 use crate::pipeline::{Event, Summary, replay_file};
 use crate::sample::Sample;
@@ -144,7 +144,7 @@ pub fn format_row(out: &mut String, s: &Sample) {
 /// `mavnav decode FILE --out samples.csv [--raw]`: replay `input` through the
 /// shared pipeline and write every released sample to `out`.
 pub fn run_decode(input: &Path, out: &Path, cfg: &Config, raw: bool) -> anyhow::Result<Summary> {
-    let file = File::create(out).with_context(|| {
+    let file = OutputFile::create(out).with_context(|| {
         format!(
             "cannot create {} (check the directory exists and is writable)",
             out.display()
@@ -164,7 +164,10 @@ pub fn run_decode(input: &Path, out: &Path, cfg: &Config, raw: bool) -> anyhow::
         return Err(e).with_context(|| format!("cannot write {}", out.display()));
     }
     csv.finish()
-        .with_context(|| format!("cannot write {}", out.display()))?;
+        .and_then(|b| b.into_inner().map_err(|e| e.into_error()))
+        .with_context(|| format!("cannot write {}", out.display()))?
+        .commit()
+        .with_context(|| format!("cannot move the finished CSV to {}", out.display()))?;
     Ok(summary)
 }
 

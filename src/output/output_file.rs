@@ -1,0 +1,187 @@
+//! An output file (`replay --out`, `decode --out`) written beside its
+//! destination and moved into place once complete:
+//! - a run that fails part-way (an unreadable input, a full disk) leaves the
+//!   previous file as it was, and no partial one;
+//! - an existing file is removed before the move instead of being truncated
+//!   or renamed over: ext4 (`auto_da_alloc`) writes a file that replaces
+//!   another back to disk as it is closed or moved, which cost a 17 MB
+//!   estimates CSV about 10 ms (`cargo bench --bench replay`, the
+//!   `overwrite` case).
+//!
+//! A destination that exists and is not a regular file (`/dev/null`,
+//! `/dev/stdout`, a FIFO, a symlink) is written in place, as before.
+
+use std::fs::{self, File};
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+use tempfile::NamedTempFile;
+
+/// See the module documentation. Dropped without [`OutputFile::commit`],
+/// the staged file is deleted.
+pub struct OutputFile {
+    inner: Inner,
+    dest: PathBuf,
+}
+
+enum Inner {
+    InPlace(File),
+    Staged(NamedTempFile),
+}
+
+impl OutputFile {
+    /// Open `dest` for writing (staged beside it when it is a regular file
+    /// or does not exist yet).
+    pub fn create(dest: &Path) -> io::Result<OutputFile> {
+        let in_place = fs::symlink_metadata(dest).is_ok_and(|m| !m.file_type().is_file());
+        let inner = if in_place {
+            Inner::InPlace(File::create(dest)?)
+        } else {
+            Inner::Staged(stage_beside(dest)?)
+        };
+        Ok(OutputFile {
+            inner,
+            dest: dest.to_path_buf(),
+        })
+    }
+
+    /// Move the finished file into place (after everything was written and
+    /// flushed).
+    pub fn commit(self) -> io::Result<()> {
+        match self.inner {
+            Inner::InPlace(_) => Ok(()),
+            Inner::Staged(tmp) => {
+                // Removed first, so that the move replaces nothing (see the
+                // module documentation); a destination that appeared as
+                // something else in the meantime is not removed.
+                if fs::symlink_metadata(&self.dest).is_ok_and(|m| m.file_type().is_file()) {
+                    fs::remove_file(&self.dest)?;
+                }
+                tmp.persist(&self.dest).map(|_| ()).map_err(|e| e.error)
+            }
+        }
+    }
+}
+
+/// A new file in `dest`'s directory, named after it (`.NAME.XXXXXX.partial`),
+/// with the permissions `File::create` would give (0666 less the umask).
+fn stage_beside(dest: &Path) -> io::Result<NamedTempFile> {
+    let dir = match dest.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let name = dest
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let prefix = format!(".{name}.");
+    let mut b = tempfile::Builder::new();
+    b.prefix(&prefix).suffix(".partial");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        b.permissions(fs::Permissions::from_mode(0o666));
+    }
+    b.tempfile_in(dir)
+}
+
+impl Write for OutputFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        match &mut self.inner {
+            Inner::InPlace(f) => f.write(buf),
+            Inner::Staged(t) => t.write(buf),
+        }
+    }
+
+    fn write_all(&mut self, buf: &[u8]) -> io::Result<()> {
+        match &mut self.inner {
+            Inner::InPlace(f) => f.write_all(buf),
+            Inner::Staged(t) => t.write_all(buf),
+        }
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        match &mut self.inner {
+            Inner::InPlace(f) => f.flush(),
+            Inner::Staged(t) => t.flush(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn leftovers(dir: &Path) -> Vec<String> {
+        fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".partial"))
+            .collect()
+    }
+
+    #[test]
+    fn a_committed_file_replaces_the_old_one_and_an_abandoned_one_leaves_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("est.csv");
+        fs::write(&dest, "old\n").unwrap();
+        {
+            let mut f = OutputFile::create(&dest).unwrap();
+            f.write_all(b"half a run").unwrap();
+            // Dropped: the run failed.
+        }
+        assert_eq!(fs::read_to_string(&dest).unwrap(), "old\n");
+        assert!(leftovers(dir.path()).is_empty());
+        let mut f = OutputFile::create(&dest).unwrap();
+        f.write_all(b"new\n").unwrap();
+        // Until the commit the old file is still there.
+        assert_eq!(fs::read_to_string(&dest).unwrap(), "old\n");
+        f.commit().unwrap();
+        assert_eq!(fs::read_to_string(&dest).unwrap(), "new\n");
+        assert!(leftovers(dir.path()).is_empty());
+    }
+
+    #[test]
+    fn a_new_file_gets_the_permissions_file_create_gives() {
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain.csv");
+        File::create(&plain).unwrap();
+        let dest = dir.path().join("new.csv");
+        let mut f = OutputFile::create(&dest).unwrap();
+        f.write_all(b"x").unwrap();
+        f.commit().unwrap();
+        let mode = |p: &Path| fs::metadata(p).unwrap().permissions();
+        assert_eq!(mode(&dest), mode(&plain));
+        assert_eq!(fs::read(&dest).unwrap(), b"x");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_symlink_or_a_device_is_written_in_place() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("target.csv");
+        fs::write(&target, "old").unwrap();
+        let link = dir.path().join("link.csv");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        let mut f = OutputFile::create(&link).unwrap();
+        f.write_all(b"through the link").unwrap();
+        f.commit().unwrap();
+        assert!(
+            fs::symlink_metadata(&link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+        assert_eq!(fs::read_to_string(&target).unwrap(), "through the link");
+        let mut null = OutputFile::create(Path::new("/dev/null")).unwrap();
+        null.write_all(b"gone").unwrap();
+        null.commit().unwrap();
+        use std::os::unix::fs::FileTypeExt;
+        assert!(
+            fs::metadata("/dev/null")
+                .unwrap()
+                .file_type()
+                .is_char_device()
+        );
+    }
+}
