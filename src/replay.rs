@@ -255,15 +255,18 @@ impl fmt::Display for ReplayReport {
         let c = &self.counters;
         writeln!(
             f,
-            "  IMU                 {} samples, {}; {} gaps > 1 s (reset), {} not after the previous (dropped); {} non-finite samples of any sensor (dropped)",
+            "  IMU                 {} samples, {}; {} gaps > 1 s (each a reset once aligned), {} not after the previous (dropped); {} non-finite samples of any sensor (dropped)",
             c.imu_samples,
-            c.imu_rate_hz()
-                .map_or("no interval".to_string(), |r| format!("{r:.1} Hz mean")),
+            c.imu_rate
+                .median_rate_hz()
+                .map_or("no interval".to_string(), |r| format!(
+                    "{r:.1} Hz (median of the last 64 intervals)"
+                )),
             c.imu_gaps,
             c.imu_nonpositive_dt,
             c.nonfinite_inputs
         )?;
-        if c.imu_too_slow() {
+        if c.imu_rate.too_slow() {
             writeln!(
                 f,
                 "  WARNING             the IMU is below {MIN_IMU_RATE_HZ} Hz: too slow to integrate the motion between samples (attitude and velocity poor, σ optimistic); stream it at ≥ 50 Hz"

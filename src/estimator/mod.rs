@@ -28,6 +28,7 @@ pub mod core;
 pub mod earth;
 mod estimate;
 pub mod history;
+pub mod imu_rate;
 pub mod magfield;
 pub mod observability;
 pub mod options;
@@ -41,6 +42,7 @@ use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use tracing::{info, warn};
 
 pub use estimate::{Estimate, NavMode};
+pub use imu_rate::{ImuRate, MIN_IMU_RATE_HZ};
 pub use options::EstimatorOptions;
 
 use self::aid::baro::{BaroAid, BaroEvent, pressure_altitude_m};
@@ -64,13 +66,6 @@ use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
 const MAX_IMU_GAP_S: f64 = 1.0;
 /// Gaps longer than this are integrated in sub-steps of at most this, s.
 const MAX_IMU_STEP_S: f64 = 0.02;
-/// Below this mean IMU rate the strapdown integration misses the motion
-/// between samples (a 25 Hz stream of a vehicle turning at 1 rad/s moves
-/// 2.3° between samples): warned once, shown in the summaries, Hz.
-pub const MIN_IMU_RATE_HZ: f64 = 25.0;
-/// The mean rate is judged after this many intervals and this long.
-const IMU_RATE_MIN_INTERVALS: u64 = 20;
-const IMU_RATE_MIN_SPAN_S: f64 = 2.0;
 /// A take-off or landing passes through the rotor-wash zone within this long
 /// after the last rest, µs.
 const GROUND_EFFECT_MAX_US: u64 = 5_000_000;
@@ -86,26 +81,9 @@ pub struct EstimatorCounters {
     pub estimates: u64,
     /// Local-origin moves on long flights (`filter.reanchor_distance_m`).
     pub reanchors: u64,
-    /// IMU intervals integrated (gaps and non-increasing stamps excluded)
-    /// and their total, s: the mean IMU rate.
-    pub imu_intervals: u64,
-    pub imu_interval_sum_s: f64,
-}
-
-impl EstimatorCounters {
-    /// Mean rate of the IMU samples integrated, Hz (`None` before two).
-    pub fn imu_rate_hz(&self) -> Option<f64> {
-        (self.imu_intervals > 0 && self.imu_interval_sum_s > 0.0)
-            .then(|| self.imu_intervals as f64 / self.imu_interval_sum_s)
-    }
-
-    /// Whether the IMU is known to arrive too slowly to integrate
-    /// (below [`MIN_IMU_RATE_HZ`] over enough samples to tell).
-    pub fn imu_too_slow(&self) -> bool {
-        self.imu_intervals >= IMU_RATE_MIN_INTERVALS
-            && self.imu_interval_sum_s >= IMU_RATE_MIN_SPAN_S
-            && self.imu_rate_hz().is_some_and(|r| r < MIN_IMU_RATE_HZ)
-    }
+    /// The rate of the IMU samples integrated (gaps over 1 s and
+    /// non-increasing stamps excluded).
+    pub imu_rate: ImuRate,
 }
 
 /// Why the estimator was reset.
@@ -447,20 +425,18 @@ impl Estimator {
     }
 
     /// Count an integrated IMU interval; warn once when the stream proves
-    /// too slow for a strapdown integration.
+    /// too slow for a strapdown integration (judged once per 64 intervals).
     fn count_imu_interval(&mut self, dt: f64) {
-        let c = &mut self.counters;
-        let known_before = c.imu_too_slow();
-        c.imu_intervals += 1;
-        c.imu_interval_sum_s += dt;
-        if !known_before && c.imu_too_slow() && !self.warned_slow_imu {
+        let r = &mut self.counters.imu_rate;
+        r.push(dt);
+        if !self.warned_slow_imu && r.ring_completed() && r.too_slow() {
             self.warned_slow_imu = true;
             warn!(
-                "IMU samples arrive at {:.1} Hz, below {MIN_IMU_RATE_HZ} Hz: the motion between \
-                 samples is not integrated, so attitude and velocity will be poor and their σ \
-                 optimistic; stream the IMU at ≥ 50 Hz (PX4: HIGHRES_IMU, ArduPilot: SRn_RAW_SENS \
-                 or `output.request_streams`)",
-                c.imu_rate_hz().unwrap_or(0.0)
+                "IMU samples arrive at {:.1} Hz (median interval), below {MIN_IMU_RATE_HZ} Hz: the \
+                 motion between samples is not integrated, so attitude and velocity will be poor \
+                 and their σ optimistic; stream the IMU at ≥ 50 Hz (PX4: HIGHRES_IMU, ArduPilot: \
+                 SRn_RAW_SENS or `output.request_streams`)",
+                r.median_rate_hz().unwrap_or(0.0)
             );
         }
     }
@@ -1325,26 +1301,5 @@ mod tests {
         assert_eq!(est.counters.resets, 1);
         assert_eq!(est.last_reset(), Some(ResetReason::NonFinite));
         assert!((0..N).all(|i| est.core.p[(i, i)] >= 0.0));
-    }
-
-    #[test]
-    fn an_imu_below_25_hz_is_counted_as_too_slow_and_50_hz_is_not() {
-        let opts = crate::config::Config::embedded_default().estimator_options();
-        let rate_after = |hz: u64, seconds: u64| {
-            let mut est = Estimator::new(&opts);
-            let step = 1_000_000 / hz;
-            for k in 0..hz * seconds {
-                est.process(&imu_at_rest(1_000_000 + k * step));
-            }
-            est.counters
-        };
-        let slow = rate_after(10, 5);
-        assert!((slow.imu_rate_hz().unwrap() - 10.0).abs() < 1e-9);
-        assert!(slow.imu_too_slow());
-        // Not judged on too few samples (1 s of a 10 Hz stream).
-        assert!(!rate_after(10, 1).imu_too_slow());
-        let ok = rate_after(50, 5);
-        assert!((ok.imu_rate_hz().unwrap() - 50.0).abs() < 1e-9);
-        assert!(!ok.imu_too_slow());
     }
 }

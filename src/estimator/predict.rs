@@ -543,8 +543,9 @@ mod tests {
             assert!((a.coords - b.coords).amax() < 3e-16, "{theta:e}");
             assert!((a.norm() - 1.0).abs() < 3e-16, "{theta:e}");
         }
-        // The tolerance would catch a series one term short: the cosine's
-        // t⁴ term at θ = 0.0995 rad.
+        // The tolerance would catch the cosine's series one term short (its
+        // t⁴ term at θ = 0.0995 rad); the sine's t⁴ term, ≤ 5e-17 on ½, is
+        // at the last bit of f64 and kept for that bit, not tested.
         let t: f64 = 0.0995 * 0.0995;
         assert!(t.powi(4) / 10_321_920.0 > 3e-16);
         let v = Vector3::new(0.3, 0.2, -0.1);

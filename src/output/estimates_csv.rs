@@ -416,6 +416,15 @@ impl<W: Write> EstimatesCsv<W> {
         }
         b.uint(u64::from(e.reset_counter));
         b.byte(b'\n');
+        // The const assertion bounds every row below MAX_ROW; should a
+        // column or a state name outgrow it, the masked cursor would have
+        // wrapped: refuse the row (not kept: `len` is not advanced).
+        if b.pos >= MAX_ROW {
+            return Err(io::Error::other(format!(
+                "estimates CSV: a row of {} bytes exceeds the {MAX_ROW} reserved (a bug: please report it)",
+                b.pos
+            )));
+        }
         self.len += b.pos;
         self.rows += 1;
         if self.len >= OUT_CAPACITY {
@@ -685,5 +694,47 @@ mod tests {
             w.write(&e).unwrap();
         }
         assert_eq!(String::from_utf8(sink).unwrap().lines().count(), 2);
+    }
+
+    #[test]
+    fn the_widest_row_fits_the_room_kept_for_it() {
+        // Every cell at its widest: a 20-digit time, the longest state name,
+        // values just inside the formatter's range (19 digits, sign, point),
+        // lat/lon from a position far out, and a 3-digit reset counter.
+        use crate::estimator::earth::{Geodetic, LocalFrame};
+        use crate::estimator::{Estimate, NavMode};
+        use nalgebra::{SMatrix, UnitQuaternion, Vector3};
+        let wide = |d: i32| -8.9e18 / 10f64.powi(d);
+        let e = Estimate {
+            time_us: u64::MAX,
+            mode: NavMode::DeadReckoning,
+            q_nb: UnitQuaternion::from_euler_angles(-3.0, -1.5, -3.0),
+            vel_ned_mps: Vector3::repeat(wide(4)),
+            pos_ned_m: Some(Vector3::repeat(wide(4))),
+            pos_rel_start_ned_m: Vector3::zeros(),
+            frame: Some(LocalFrame::new(Geodetic::from_deg(-89.9, -179.9, -400.0))),
+            gyro_bias_radps: Vector3::repeat(wide(7)),
+            accel_bias_mps2: Vector3::repeat(wide(5)),
+            angular_rate_body_radps: Vector3::zeros(),
+            gyro_bias_std_radps: Vector3::zeros(),
+            pos_std_ned_m: Vector3::repeat(-wide(4)),
+            vel_std_ned_mps: Vector3::repeat(-wide(4)),
+            att_std_rpy_rad: Vector3::repeat(-wide(4).to_radians()),
+            cov_att_vel_pos: SMatrix::zeros(),
+            reset_counter: u8::MAX,
+        };
+        let mut w = EstimatesCsv::new(Vec::new()).unwrap();
+        w.write(&e).unwrap();
+        let out = String::from_utf8(w.finish().unwrap()).unwrap();
+        let row = out.lines().nth(1).unwrap();
+        assert_eq!(row.split(',').count(), HEADER.split(',').count(), "{row}");
+        // 593 bytes: the quaternion, the angles, lat and lon cannot be wide
+        // (alt overflows the formatter here: `nan`).
+        assert!(
+            row.len() > 550,
+            "not the widest row: {} bytes: {row}",
+            row.len()
+        );
+        assert!(row.len() < MAX_ROW);
     }
 }
