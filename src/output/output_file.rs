@@ -8,8 +8,10 @@
 //!   estimates CSV about 10 ms (`cargo bench --bench replay`, the
 //!   `overwrite` case).
 //!
-//! A destination that exists and is not a regular file (`/dev/null`,
-//! `/dev/stdout`, a FIFO, a symlink) is written in place, as before.
+//! A destination that exists and is not a plain regular file — `/dev/null`,
+//! `/dev/stdout`, a FIFO, a symlink, a read-only file (which then fails to
+//! open, as before) or a file with other hard links (which must see the new
+//! content) — is written in place, as before.
 
 use std::fs::{self, File};
 use std::io::{self, Write};
@@ -33,7 +35,7 @@ impl OutputFile {
     /// Open `dest` for writing (staged beside it when it is a regular file
     /// or does not exist yet).
     pub fn create(dest: &Path) -> io::Result<OutputFile> {
-        let in_place = fs::symlink_metadata(dest).is_ok_and(|m| !m.file_type().is_file());
+        let in_place = fs::symlink_metadata(dest).is_ok_and(|m| !replaceable(&m));
         let inner = if in_place {
             Inner::InPlace(File::create(dest)?)
         } else {
@@ -54,13 +56,26 @@ impl OutputFile {
                 // Removed first, so that the move replaces nothing (see the
                 // module documentation); a destination that appeared as
                 // something else in the meantime is not removed.
-                if fs::symlink_metadata(&self.dest).is_ok_and(|m| m.file_type().is_file()) {
+                if fs::symlink_metadata(&self.dest).is_ok_and(|m| replaceable(&m)) {
                     fs::remove_file(&self.dest)?;
                 }
                 tmp.persist(&self.dest).map(|_| ()).map_err(|e| e.error)
             }
         }
     }
+}
+
+/// Whether an existing destination may be replaced by a new file (see the
+/// module documentation).
+fn replaceable(m: &fs::Metadata) -> bool {
+    #[cfg(unix)]
+    let single_link = {
+        use std::os::unix::fs::MetadataExt;
+        m.nlink() <= 1
+    };
+    #[cfg(not(unix))]
+    let single_link = true;
+    m.file_type().is_file() && !m.permissions().readonly() && single_link
 }
 
 /// A new file in `dest`'s directory, named after it (`.NAME.XXXXXX.partial`),
@@ -183,5 +198,20 @@ mod tests {
                 .file_type()
                 .is_char_device()
         );
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_hard_linked_file_is_written_in_place_so_every_name_sees_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("est.csv");
+        fs::write(&dest, "old").unwrap();
+        let other = dir.path().join("other-name.csv");
+        fs::hard_link(&dest, &other).unwrap();
+        let mut f = OutputFile::create(&dest).unwrap();
+        f.write_all(b"new").unwrap();
+        f.commit().unwrap();
+        assert_eq!(fs::read_to_string(&other).unwrap(), "new");
+        assert!(leftovers(dir.path()).is_empty());
     }
 }
