@@ -15,7 +15,7 @@ use crate::estimator::{
     Estimate, Estimator, EstimatorCounters, MIN_IMU_RATE_HZ, NavMode, ResetReason,
 };
 use crate::output::estimates_csv::EstimatesCsv;
-use crate::output::output_file::OutputFile;
+use crate::output::output_file::{self, OutputFile};
 use crate::pipeline::{Event, Summary, replay_file};
 use crate::sample::AutopilotEstimate;
 
@@ -70,14 +70,7 @@ pub fn run_replay(
 ) -> anyhow::Result<ReplayReport> {
     let mut est = Estimator::new(&cfg.estimator_options());
     let mut csv = match out {
-        Some(p) => Some(EstimatesCsv::new(BufWriter::new(
-            OutputFile::create(p).with_context(|| {
-                format!(
-                    "cannot create {} (check the directory exists and is writable)",
-                    p.display()
-                )
-            })?,
-        ))?),
+        Some(p) => Some(EstimatesCsv::new(output_file::create_buffered(p)?)?),
         None => None,
     };
     let mut io_error: Option<std::io::Error> = None;
@@ -126,12 +119,10 @@ pub fn run_replay(
         return Err(err).context("writing the estimates CSV");
     }
     if let (Some(w), Some(out)) = (csv, out) {
-        let file = w
+        let buffered = w
             .finish()
-            .and_then(|b| b.into_inner().map_err(|e| e.into_error()))
             .with_context(|| format!("cannot write {}", out.display()))?;
-        file.commit()
-            .with_context(|| format!("cannot move the finished CSV to {}", out.display()))?;
+        output_file::commit_buffered(buffered)?;
     }
     let aid_lines = est
         .aid_status()

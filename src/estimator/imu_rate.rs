@@ -38,10 +38,6 @@ impl ImuRate {
         self.span_s += dt_s;
     }
 
-    pub fn intervals(&self) -> u64 {
-        self.intervals
-    }
-
     /// Whether enough intervals were seen to judge the rate, and the newest
     /// one completes a ring of them: the rate is judged once per ring.
     pub fn ring_completed(&self) -> bool {

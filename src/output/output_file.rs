@@ -14,9 +14,10 @@
 //! content) — is written in place, as before.
 
 use std::fs::{self, File};
-use std::io::{self, Write};
+use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use anyhow::Context;
 use tempfile::NamedTempFile;
 
 /// See the module documentation. Dropped without [`OutputFile::commit`],
@@ -100,27 +101,52 @@ fn stage_beside(dest: &Path) -> io::Result<NamedTempFile> {
     b.tempfile_in(dir)
 }
 
+impl OutputFile {
+    /// The file being written (the staged one, or the destination itself).
+    fn file(&mut self) -> &mut File {
+        match &mut self.inner {
+            Inner::InPlace(f) => f,
+            Inner::Staged(t) => t.as_file_mut(),
+        }
+    }
+}
+
 impl Write for OutputFile {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        match &mut self.inner {
-            Inner::InPlace(f) => f.write(buf),
-            Inner::Staged(t) => t.write(buf),
-        }
+        self.file().write(buf)
     }
 
     fn write_all(&mut self, buf: &[u8]) -> io::Result<()> {
-        match &mut self.inner {
-            Inner::InPlace(f) => f.write_all(buf),
-            Inner::Staged(t) => t.write_all(buf),
-        }
+        self.file().write_all(buf)
     }
 
     fn flush(&mut self) -> io::Result<()> {
-        match &mut self.inner {
-            Inner::InPlace(f) => f.flush(),
-            Inner::Staged(t) => t.flush(),
-        }
+        self.file().flush()
     }
+}
+
+/// `dest` opened as an [`OutputFile`] behind a `BufWriter`, the error naming
+/// the file and the likely fix (what `replay --out` and `decode --out` open).
+pub fn create_buffered(dest: &Path) -> anyhow::Result<BufWriter<OutputFile>> {
+    OutputFile::create(dest)
+        .map(BufWriter::new)
+        .with_context(|| {
+            format!(
+                "cannot create {} (check the directory exists and is writable)",
+                dest.display()
+            )
+        })
+}
+
+/// Flush `w` and move its finished file into place (see [`OutputFile::commit`]).
+pub fn commit_buffered(w: BufWriter<OutputFile>) -> anyhow::Result<()> {
+    let dest = w.get_ref().dest.clone();
+    let file = w
+        .into_inner()
+        .map_err(|e| e.into_error())
+        .with_context(|| format!("cannot write {}", dest.display()))?;
+    file.commit()
+        .with_context(|| format!("cannot move the finished file to {}", dest.display()))
 }
 
 #[cfg(test)]

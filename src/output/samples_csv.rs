@@ -25,12 +25,12 @@
 //! | h_acc_m v_acc_m vel_acc_mps | 3 | mm, mm/s inputs are exact |
 
 use std::fmt::Write as _;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::Path;
 
 use anyhow::Context;
 
-use super::output_file::OutputFile;
+use super::output_file;
 use crate::config::Config;
 use crate::pipeline::{Event, Summary, replay_file};
 use crate::sample::Sample;
@@ -144,14 +144,9 @@ pub fn format_row(out: &mut String, s: &Sample) {
 /// `mavnav decode FILE --out samples.csv [--raw]`: replay `input` through the
 /// shared pipeline and write every released sample to `out`.
 pub fn run_decode(input: &Path, out: &Path, cfg: &Config, raw: bool) -> anyhow::Result<Summary> {
-    let file = OutputFile::create(out).with_context(|| {
-        format!(
-            "cannot create {} (check the directory exists and is writable)",
-            out.display()
-        )
-    })?;
-    let mut csv = SamplesCsv::new(BufWriter::new(file))
-        .with_context(|| format!("cannot write {}", out.display()))?;
+    let file = output_file::create_buffered(out)?;
+    let mut csv =
+        SamplesCsv::new(file).with_context(|| format!("cannot write {}", out.display()))?;
     let mut write_err: Option<std::io::Error> = None;
     let summary = replay_file(input, cfg, raw, |e| {
         if let (Event::Sample(s), None) = (e, &write_err)
@@ -163,11 +158,10 @@ pub fn run_decode(input: &Path, out: &Path, cfg: &Config, raw: bool) -> anyhow::
     if let Some(e) = write_err {
         return Err(e).with_context(|| format!("cannot write {}", out.display()));
     }
-    csv.finish()
-        .and_then(|b| b.into_inner().map_err(|e| e.into_error()))
-        .with_context(|| format!("cannot write {}", out.display()))?
-        .commit()
-        .with_context(|| format!("cannot move the finished CSV to {}", out.display()))?;
+    let buffered = csv
+        .finish()
+        .with_context(|| format!("cannot write {}", out.display()))?;
+    output_file::commit_buffered(buffered)?;
     Ok(summary)
 }
 
