@@ -36,6 +36,7 @@ fn estimate(k: u64) -> Estimate {
         att_std_rpy_rad: Vector3::new(0.004, 0.004, 0.02),
         cov_att_vel_pos: SMatrix::zeros(),
         reset_counter: 0,
+        at_rest: false,
     }
 }
 

@@ -407,6 +407,13 @@ impl Config {
             1e-3,
             10.0,
         )?;
+        v.float("zupt.takeoff_height_m", z.takeoff_height_m, 0.1, 100.0)?;
+        v.float(
+            "zupt.landed_height_m",
+            z.landed_height_m,
+            0.01,
+            z.takeoff_height_m,
+        )?;
 
         let t = &self.tilt;
         v.float("tilt.noise_mps2", t.noise_mps2, 1e-4, 10.0)?;

@@ -31,6 +31,7 @@ use crate::output::odometry::{
 use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
 use crate::status_line::StatusLine;
+use crate::timeline::PerKind;
 use crate::timesync::{BootClock, answer};
 
 /// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, ESTIMATOR_STATUS,
@@ -81,7 +82,7 @@ impl Latency {
 #[derive(Clone, Default)]
 pub struct LiveReport {
     pub frames_in: u64,
-    pub samples: [u64; 4],
+    pub samples: PerKind<u64>,
     pub estimates: u64,
     pub sent: u64,
     pub heartbeats_sent: u64,
@@ -101,10 +102,10 @@ pub struct LiveReport {
     pub latency: Latency,
     pub mode: Option<NavMode>,
     pub last_estimate: Option<Estimate>,
-    /// First and last boot time seen per sensor (imu, mag, baro, gps), for rates.
-    pub span_us: [Option<(u64, u64)>; 4],
+    /// First and last boot time seen per sensor ([`SensorKind::ALL`] order), for rates.
+    pub span_us: PerKind<Option<(u64, u64)>>,
     /// Samples inside `span_us` (reset with it after a reboot).
-    pub span_count: [u64; 4],
+    pub span_count: PerKind<u64>,
     /// Rates asked for (imu, baro, gps), Hz.
     pub asked_hz: [f64; 3],
     /// The aiding sources' status at the end, and GPS resets.
@@ -230,6 +231,9 @@ fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f64)> {
     v.push((29, o.baro_rate_hz)); // SCALED_PRESSURE
     v.push((24, o.gps_rate_hz)); // GPS_RAW_INT
     v.push((2, 1.0)); // SYSTEM_TIME
+    // The land detector: no rest while it says the vehicle flies
+    // (`estimator::airborne`); ArduCopter streams it only when asked.
+    v.push((245, 1.0)); // EXTENDED_SYS_STATE
     // What tells whether our estimate is fused (`crate::fusion`); ArduPilot
     // streams EKF_STATUS_REPORT in SRn_EXTRA3, off by default on many ports.
     v.push(match preset {
@@ -441,7 +445,7 @@ pub async fn run_live(
                 let mut reboot = false;
                 pipe.push_frame(Some(r.arrival_unix_us), &frame, &mut |ev: &Event| match ev {
                     Event::Sample(s) => {
-                        let k = kind_index(s.kind());
+                        let k = s.kind().index();
                         report.samples[k] += 1;
                         report.span_count[k] += 1;
                         let t = s.time_us();
@@ -479,8 +483,8 @@ pub async fn run_live(
                         out.clear();
                         out_records.clear();
                         reboot = true;
-                        report.span_us = [None; 4];
-                        report.span_count = [0; 4];
+                        report.span_us = [None; SensorKind::COUNT];
+                        report.span_count = [0; SensorKind::COUNT];
                         est.reset(ResetReason::AutopilotReboot);
                     }
                     Event::Autopilot(_) => {}
@@ -541,15 +545,6 @@ pub async fn run_live(
     report.gps_resets = est.gps_resets();
     report.baro_resets = est.baro_resets();
     Ok(report)
-}
-
-fn kind_index(k: SensorKind) -> usize {
-    match k {
-        SensorKind::Imu => 0,
-        SensorKind::Mag => 1,
-        SensorKind::Baro => 2,
-        SensorKind::Gps => 3,
-    }
 }
 
 impl std::fmt::Display for LiveReport {

@@ -12,7 +12,7 @@ use crate::config::Config;
 use crate::decode::{DecodeStats, Decoded, Decoder, FrameOrigin};
 use crate::frame::{Frame, FrameStats, Record, message_name};
 use crate::sample::{AutopilotEstimate, Sample, SensorKind};
-use crate::timeline::{Timeline, TimelineEvent, TimelineStats};
+use crate::timeline::{PerKind, Timeline, TimelineEvent, TimelineStats};
 use crate::tlog::{FileFormat, ReadError, TlogReader};
 
 /// What the consumer receives, in boot-time order for samples.
@@ -68,7 +68,7 @@ impl SensorSpan {
 pub struct Pipeline {
     decoder: Decoder,
     timeline: Timeline,
-    spans: [SensorSpan; 4],
+    spans: PerKind<SensorSpan>,
     autopilot_estimates: u64,
 }
 
@@ -82,7 +82,7 @@ impl Pipeline {
                 d.reboot_jump_ms,
                 d.gps_late_ms,
             ),
-            spans: [SensorSpan::default(); 4],
+            spans: [SensorSpan::default(); SensorKind::COUNT],
             autopilot_estimates: 0,
         }
     }
@@ -178,13 +178,13 @@ impl Pipeline {
 
 fn forward(
     te: TimelineEvent,
-    spans: &mut [SensorSpan; 4],
+    spans: &mut PerKind<SensorSpan>,
     rebooted: &mut bool,
     on_event: &mut impl FnMut(&Event),
 ) {
     match te {
         TimelineEvent::Sample(s) => {
-            spans[kind_index(s.kind())].add(s.time_us());
+            spans[s.kind().index()].add(s.time_us());
             on_event(&Event::Sample(s));
         }
         TimelineEvent::Reboot { last_us, new_us } => {
@@ -192,17 +192,6 @@ fn forward(
             on_event(&Event::Reboot { last_us, new_us });
         }
     }
-}
-
-const KINDS: [SensorKind; 4] = [
-    SensorKind::Imu,
-    SensorKind::Mag,
-    SensorKind::Baro,
-    SensorKind::Gps,
-];
-
-fn kind_index(k: SensorKind) -> usize {
-    KINDS.iter().position(|&x| x == k).unwrap_or(0)
 }
 
 /// Replay a tlog (or a raw MAVLink stream when `raw`) through the pipeline,
@@ -249,13 +238,13 @@ pub struct Summary {
     pub decode: DecodeStats,
     pub timeline: TimelineStats,
     /// Released samples per sensor (imu, mag, baro, gps).
-    pub spans: [SensorSpan; 4],
+    pub spans: PerKind<SensorSpan>,
     pub autopilot_estimates: u64,
 }
 
 impl Summary {
     pub fn span(&self, k: SensorKind) -> &SensorSpan {
-        &self.spans[kind_index(k)]
+        &self.spans[k.index()]
     }
 
     /// Samples released per sensor.
@@ -368,7 +357,7 @@ impl fmt::Display for Summary {
             )?;
         }
         let t = &self.timeline;
-        let fmt4 = |c: &[u64; 4]| {
+        let per_kind = |c: &PerKind<u64>| {
             TimelineStats::per_kind(c)
                 .map(|(k, n)| format!("{} {n}", k.name()))
                 .collect::<Vec<_>>()
@@ -377,8 +366,8 @@ impl fmt::Display for Summary {
         writeln!(
             f,
             "  reorder buffer: duplicates dropped: {}; late dropped: {}; late GPS passed on: {}; released early (buffer full): {}; reboots: {}",
-            fmt4(&t.duplicates),
-            fmt4(&t.late),
+            per_kind(&t.duplicates),
+            per_kind(&t.late),
             t.late_passed,
             t.forced,
             t.reboots
@@ -386,10 +375,10 @@ impl fmt::Display for Summary {
         writeln!(f, "  samples (boot time, s):")?;
         writeln!(
             f,
-            "    {:<5} {:>9} {:>11} {:>11} {:>9}  largest gaps (gap s @ s)",
+            "    {:<7} {:>9} {:>11} {:>11} {:>9}  largest gaps (gap s @ s)",
             "", "count", "first", "last", "rate Hz"
         )?;
-        for k in KINDS {
+        for k in SensorKind::ALL {
             let s = self.span(k);
             let opt = |v: Option<u64>| v.map_or("-".to_string(), |x| format!("{:.3}", secs(x)));
             let gaps: Vec<String> = s
@@ -400,7 +389,7 @@ impl fmt::Display for Summary {
                 .collect();
             writeln!(
                 f,
-                "    {:<5} {:>9} {:>11} {:>11} {:>9}  {}",
+                "    {:<7} {:>9} {:>11} {:>11} {:>9}  {}",
                 k.name(),
                 s.count,
                 opt(s.first_us),

@@ -11,6 +11,7 @@ use anyhow::Context;
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::config::Config;
+use crate::estimator::rest::RestVeto;
 use crate::estimator::{
     Estimate, Estimator, EstimatorCounters, MIN_IMU_RATE_HZ, NavMode, ResetReason,
 };
@@ -152,6 +153,30 @@ pub fn run_replay(
     })
 }
 
+/// Seconds treated as rest, and the quiet seconds each veto overruled.
+pub fn rest_line(c: &EstimatorCounters) -> String {
+    let vetoed: Vec<String> = RestVeto::ALL
+        .iter()
+        .filter(|v| c.rest_vetoed_us[v.index()] >= 50_000)
+        .map(|v| {
+            format!(
+                "{} {:.1} s",
+                v.describe(),
+                c.rest_vetoed_us[v.index()] as f64 * 1e-6
+            )
+        })
+        .collect();
+    format!(
+        "{:.1} s treated as rest (alignment, zero-velocity, zero-rate, tilt); quiet to the IMU but vetoed: {}",
+        c.rest_s(),
+        if vetoed.is_empty() {
+            "none".to_string()
+        } else {
+            vetoed.join(", ")
+        }
+    )
+}
+
 fn nearest(ours: &[Ours], t: u64) -> Option<&Ours> {
     let i = ours.partition_point(|o| o.time_us < t);
     let cand = [i.checked_sub(1), Some(i)];
@@ -257,6 +282,7 @@ impl fmt::Display for ReplayReport {
             c.imu_nonpositive_dt,
             c.nonfinite_inputs
         )?;
+        writeln!(f, "  rest                {}", rest_line(c))?;
         if c.imu_rate.too_slow() {
             writeln!(
                 f,

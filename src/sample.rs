@@ -76,6 +76,37 @@ pub struct GpsSample {
     pub satellites: Option<u8>,
 }
 
+/// `MAV_LANDED_STATE` (EXTENDED_SYS_STATE), without `UNDEFINED` (which
+/// says nothing and gives no sample).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LandedState {
+    OnGround,
+    InAir,
+    Takeoff,
+    Landing,
+}
+
+impl LandedState {
+    /// Whether the vehicle is flying (taking off and landing included).
+    pub fn in_air(self) -> bool {
+        self != LandedState::OnGround
+    }
+}
+
+/// What the autopilot says of the vehicle: its armed flag (HEARTBEAT) or its
+/// land detector's verdict (EXTENDED_SYS_STATE). One message gives one of
+/// the two; neither carries a time stamp, so `time_us` is the boot time of
+/// the latest time-stamped message before it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleStateSample {
+    /// Boot time of the latest time-stamped message, µs.
+    pub time_us: u64,
+    /// HEARTBEAT `base_mode` & MAV_MODE_FLAG_SAFETY_ARMED.
+    pub armed: Option<bool>,
+    /// EXTENDED_SYS_STATE `landed_state`.
+    pub landed: Option<LandedState>,
+}
+
 /// The sensor a sample came from, for routing and counting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum SensorKind {
@@ -83,9 +114,27 @@ pub enum SensorKind {
     Mag,
     Baro,
     Gps,
+    /// The autopilot's armed flag and landed state.
+    Vehicle,
 }
 
 impl SensorKind {
+    /// Every kind, in index order (the order of per-kind counter arrays).
+    pub const ALL: [SensorKind; 5] = [
+        SensorKind::Imu,
+        SensorKind::Mag,
+        SensorKind::Baro,
+        SensorKind::Gps,
+        SensorKind::Vehicle,
+    ];
+    /// How many kinds there are (the length of per-kind counter arrays).
+    pub const COUNT: usize = SensorKind::ALL.len();
+
+    /// The position in [`SensorKind::ALL`] and in per-kind counter arrays.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
     /// The name used in CSV files and summaries.
     pub fn name(self) -> &'static str {
         match self {
@@ -93,6 +142,7 @@ impl SensorKind {
             SensorKind::Mag => "mag",
             SensorKind::Baro => "baro",
             SensorKind::Gps => "gps",
+            SensorKind::Vehicle => "vehicle",
         }
     }
 }
@@ -104,6 +154,7 @@ pub enum Sample {
     Mag(MagSample),
     Baro(BaroSample),
     Gps(GpsSample),
+    Vehicle(VehicleStateSample),
 }
 
 impl Sample {
@@ -114,6 +165,7 @@ impl Sample {
             Sample::Mag(s) => s.time_us,
             Sample::Baro(s) => s.time_us,
             Sample::Gps(s) => s.time_us,
+            Sample::Vehicle(s) => s.time_us,
         }
     }
 
@@ -123,6 +175,7 @@ impl Sample {
             Sample::Mag(_) => SensorKind::Mag,
             Sample::Baro(_) => SensorKind::Baro,
             Sample::Gps(_) => SensorKind::Gps,
+            Sample::Vehicle(_) => SensorKind::Vehicle,
         }
     }
 }

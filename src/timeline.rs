@@ -3,7 +3,7 @@
 //! time order once they are `reorder_window_ms` older than the newest sample.
 //!
 //! - a duplicate (same sensor, same `time_us`, buffered or just released) is
-//!   dropped and counted;
+//!   dropped and counted (not for vehicle states, which carry no time of their own);
 //! - a sample older than the last released one is counted and dropped (it
 //!   came too late for the window);
 //! - an IMU or baro sample more than `reboot_jump_ms` behind the newest time
@@ -20,21 +20,8 @@ use crate::sample::{Sample, SensorKind};
 
 /// Samples held at most (2 s at ~1 kHz of IMU, plus the slower sensors).
 pub const CAPACITY: usize = 4096;
-const KINDS: [SensorKind; 4] = [
-    SensorKind::Imu,
-    SensorKind::Mag,
-    SensorKind::Baro,
-    SensorKind::Gps,
-];
-
-fn idx(k: SensorKind) -> usize {
-    match k {
-        SensorKind::Imu => 0,
-        SensorKind::Mag => 1,
-        SensorKind::Baro => 2,
-        SensorKind::Gps => 3,
-    }
-}
+/// Per-kind counters, in [`SensorKind::ALL`] order.
+pub type PerKind<T> = [T; SensorKind::COUNT];
 
 /// What comes out, in order.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,12 +34,12 @@ pub enum TimelineEvent {
     },
 }
 
-/// Counters per sensor (index order: imu, mag, baro, gps).
+/// Counters per sensor (index order: [`SensorKind::ALL`]).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct TimelineStats {
-    pub released: [u64; 4],
-    pub duplicates: [u64; 4],
-    pub late: [u64; 4],
+    pub released: PerKind<u64>,
+    pub duplicates: PerKind<u64>,
+    pub late: PerKind<u64>,
     /// GPS fixes that came after later samples were released and were passed
     /// on at once (the estimator fuses them against its state history).
     pub late_passed: u64,
@@ -63,8 +50,8 @@ pub struct TimelineStats {
 
 impl TimelineStats {
     /// `(sensor, count)` pairs for one counter.
-    pub fn per_kind(counts: &[u64; 4]) -> impl Iterator<Item = (SensorKind, u64)> + '_ {
-        KINDS.iter().map(move |&k| (k, counts[idx(k)]))
+    pub fn per_kind(counts: &PerKind<u64>) -> impl Iterator<Item = (SensorKind, u64)> + '_ {
+        SensorKind::ALL.iter().map(move |&k| (k, counts[k.index()]))
     }
 }
 
@@ -75,8 +62,8 @@ pub struct Timeline {
     buf: VecDeque<Sample>,
     newest_us: Option<u64>,
     last_released_us: Option<u64>,
-    last_released_per_kind: [Option<u64>; 4],
-    logged_late: [bool; 4],
+    last_released_per_kind: PerKind<Option<u64>>,
+    logged_late: PerKind<bool>,
     stats: TimelineStats,
 }
 
@@ -99,8 +86,8 @@ impl Timeline {
             buf: VecDeque::with_capacity(CAPACITY),
             newest_us: None,
             last_released_us: None,
-            last_released_per_kind: [None; 4],
-            logged_late: [false; 4],
+            last_released_per_kind: [None; SensorKind::COUNT],
+            logged_late: [false; SensorKind::COUNT],
             stats: TimelineStats::default(),
         }
     }
@@ -112,7 +99,7 @@ impl Timeline {
     /// Add one sample; whatever is due is released to `out`.
     pub fn push(&mut self, s: Sample, out: &mut impl FnMut(TimelineEvent)) {
         let t = s.time_us();
-        let k = idx(s.kind());
+        let k = s.kind().index();
         if let Some(newest) = self.newest_us
             && matches!(s.kind(), SensorKind::Imu | SensorKind::Baro)
             && t.saturating_add(self.reboot_jump_us) < newest
@@ -130,9 +117,12 @@ impl Timeline {
             });
             self.newest_us = None;
             self.last_released_us = None;
-            self.last_released_per_kind = [None; 4];
+            self.last_released_per_kind = [None; SensorKind::COUNT];
         }
-        if self.last_released_per_kind[k] == Some(t) {
+        // A vehicle state carries no time of its own (it is stamped with the
+        // latest message's): two at one time are two messages, not a copy.
+        let dedup = s.kind() != SensorKind::Vehicle;
+        if dedup && self.last_released_per_kind[k] == Some(t) {
             self.stats.duplicates[k] += 1;
             return;
         }
@@ -173,7 +163,7 @@ impl Timeline {
             pos -= 1;
         }
         let mut j = pos;
-        while j > 0 && self.buf[j - 1].time_us() == t {
+        while dedup && j > 0 && self.buf[j - 1].time_us() == t {
             if self.buf[j - 1].kind() == s.kind() {
                 self.stats.duplicates[k] += 1;
                 return;
@@ -204,7 +194,7 @@ impl Timeline {
 
     fn release_front(&mut self, out: &mut impl FnMut(TimelineEvent)) {
         if let Some(s) = self.buf.pop_front() {
-            let k = idx(s.kind());
+            let k = s.kind().index();
             self.stats.released[k] += 1;
             self.last_released_us = Some(s.time_us());
             self.last_released_per_kind[k] = Some(s.time_us());
@@ -277,8 +267,8 @@ mod tests {
         ];
         let ev = run(&mut tl, &input);
         assert_eq!(times(&ev), vec![0, 0, 50_000, 60_000]);
-        assert_eq!(tl.stats().duplicates, [2, 0, 0, 0]);
-        assert_eq!(tl.stats().late, [1, 0, 0, 0]);
+        assert_eq!(tl.stats().duplicates, [2, 0, 0, 0, 0]);
+        assert_eq!(tl.stats().late, [1, 0, 0, 0, 0]);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use mavnav::config::Config;
 use mavnav::decode::clock::GpsTimeSource;
 use mavnav::decode::{DecodeStats, Decoded, Decoder, FrameOrigin, Rejected};
 use mavnav::frame::Frame;
-use mavnav::sample::{AutopilotEstimate, Sample};
+use mavnav::sample::{AutopilotEstimate, LandedState, Sample, SensorKind, VehicleStateSample};
 use nalgebra::Vector3;
 
 use crate::common::header;
@@ -527,7 +527,11 @@ fn sensor_data_before_any_heartbeat_is_kept_provisionally() {
         (1, None, highres(3000, 0x3F)),
     ];
     let (out, stats) = decode(&cfg(""), &msgs);
-    let times: Vec<u64> = samples(&out).iter().map(|s| s.time_us()).collect();
+    let times: Vec<u64> = samples(&out)
+        .iter()
+        .filter(|s| s.kind() != SensorKind::Vehicle)
+        .map(|s| s.time_us())
+        .collect();
     assert_eq!(
         times,
         vec![1000, 3000],
@@ -624,4 +628,78 @@ fn autopilot_estimate_messages() {
             alt_msl_m: 488.0
         }
     );
+}
+
+#[test]
+fn the_autopilots_armed_flag_and_land_detector_become_vehicle_states() {
+    let armed = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+            | MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        mavlink_version: 3,
+        ..Default::default()
+    });
+    // (mavlink's default `base_mode` has the armed bit: say it.)
+    let disarmed = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        mavlink_version: 3,
+        ..Default::default()
+    });
+    // A camera of the same system: its HEARTBEAT says nothing of the vehicle.
+    let camera = heartbeat(
+        MavAutopilot::MAV_AUTOPILOT_INVALID,
+        MavType::MAV_TYPE_CAMERA,
+    );
+    let landed = |s: MavLandedState| {
+        MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state: s,
+        })
+    };
+    let msgs = [
+        (1, None, px4_heartbeat()), // before any time stamp: no boot time
+        (1, None, highres(1000, 0x3F)),
+        (1, None, armed),
+        (1, None, camera),
+        (1, None, landed(MavLandedState::MAV_LANDED_STATE_IN_AIR)),
+        (1, None, highres(2000, 0x3F)),
+        (1, None, landed(MavLandedState::MAV_LANDED_STATE_UNDEFINED)),
+        (1, None, disarmed),
+        (1, None, landed(MavLandedState::MAV_LANDED_STATE_ON_GROUND)),
+    ];
+    let (out, stats) = decode(&cfg(""), &msgs);
+    let states: Vec<VehicleStateSample> = samples(&out)
+        .iter()
+        .filter_map(|s| match s {
+            Sample::Vehicle(v) => Some(*v),
+            _ => None,
+        })
+        .collect();
+    let v = |time_us, armed, landed| VehicleStateSample {
+        time_us,
+        armed,
+        landed,
+    };
+    assert_eq!(
+        states,
+        vec![
+            v(1000, Some(true), None),
+            v(1000, None, Some(LandedState::InAir)),
+            v(2000, Some(false), None),
+            v(2000, None, Some(LandedState::OnGround)),
+        ]
+    );
+    let ignored = |why: &str| {
+        stats
+            .ignored
+            .iter()
+            .filter(|((_, w), _)| w.contains(why))
+            .map(|(_, n)| *n)
+            .sum::<u64>()
+    };
+    assert_eq!(ignored("no boot time yet"), 1);
+    assert_eq!(ignored("landed_state undefined"), 1);
 }

@@ -184,6 +184,7 @@ fn nan_inputs_are_counted_and_the_estimate_stays_finite() {
             Sample::Mag(m) => m.field_gauss.y = f64::INFINITY,
             Sample::Baro(b) => b.pressure_pa = f64::NAN,
             Sample::Gps(g) => g.lat_deg = f64::NAN,
+            Sample::Vehicle(_) => {}
         }
     }
     let (est, out) = run(&samples);

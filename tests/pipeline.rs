@@ -148,7 +148,10 @@ fn raw_stream_replay_matches_tlog_samples() {
         v
     };
     let (a, b) = (collect(&t, false), collect(&r, true));
-    assert_eq!(a.len(), 560);
+    // 560 sensor samples and the autopilot's one HEARTBEAT after its first
+    // time-stamped message (stamped with that message's time, so the same
+    // in both).
+    assert_eq!(a.len(), 561);
     assert_eq!(a, b);
 }
 

@@ -92,7 +92,7 @@ fn every_shared_tlog_replays_without_error() {
         );
         assert_eq!(
             summary.timeline.late,
-            [0; 4],
+            [0; 5],
             "{}: samples dropped as late",
             f.display()
         );

@@ -10,4 +10,5 @@ mod link;
 mod loopback;
 mod pipeline;
 mod real_data;
+mod rest;
 mod tlog;

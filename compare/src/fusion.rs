@@ -212,6 +212,8 @@ impl FusionNav {
             Sample::Gps(g) => self.gps(g),
             Sample::Baro(b) => self.baro(b),
             Sample::Mag(m) => self.mag(m),
+            // fusion-nav has no notion of rest from the autopilot's state.
+            Sample::Vehicle(_) => {}
         }
         None
     }
@@ -464,6 +466,7 @@ impl FusionNav {
             att_std_rpy_rad: att_std,
             cov_att_vel_pos: cov,
             reset_counter: self.reset_counter,
+            at_rest: false,
         }
     }
 }

@@ -24,6 +24,7 @@ use crate::sensors::{Stream, rng};
 use crate::streams::{StreamTable, id};
 use crate::timesync::Px4Timesync;
 use crate::truth::{TruthModel, TruthState};
+use crate::vehicle_state::VehicleState;
 use crate::wire::{
     COMPONENT_ID, FrameWriter, Received, RxStats, SYSTEM_ID, ardupilot, common, parse_datagram, px4,
 };
@@ -147,7 +148,7 @@ pub struct Autopilot {
     stats: AutopilotStats,
     buf: Vec<u8>,
     rx_buf: Vec<Received>,
-    armed_from_t: f64,
+    vehicle: VehicleState,
     ext_nav: ExtNav,
     /// PX4 MAV_ODOM_LP: the last accepted ODOMETRY, stamped as PX4 would, not yet echoed.
     echo: Option<mavlink::dialects::common::ODOMETRY_DATA>,
@@ -171,7 +172,6 @@ impl Autopilot {
             .collect();
         reboots.sort_by(|a, b| a.0.total_cmp(&b.0));
         let n_ticks = (sc.duration_s() * rate).floor() as u64 + 1;
-        let armed_from_t = truth_liftoff(sc).map_or(0.0, |t| (t - 2.0).max(0.0));
         Ok(Autopilot {
             flavour,
             origin: truth.origin(),
@@ -208,7 +208,7 @@ impl Autopilot {
             stats: AutopilotStats::default(),
             buf: Vec::with_capacity(300),
             rx_buf: Vec::new(),
-            armed_from_t,
+            vehicle: VehicleState::new(sc, flavour),
             ext_nav: ExtNav::default(),
             echo: None,
             sc: sc.clone(),
@@ -337,7 +337,7 @@ impl Autopilot {
         if t + EPS >= self.next_baro_t {
             // Keep the sensor's own cadence; a sensor faster than the IMU runs once per step.
             self.next_baro_t = (self.next_baro_t + 1.0 / self.sc.baro.rate_hz).max(t + EPS);
-            let rotors_on = self.sc.vehicle == "multicopter" && t >= self.armed_from_t;
+            let rotors_on = self.sc.vehicle == "multicopter" && self.vehicle.rotors_on(t);
             let ground_effect = if rotors_on {
                 baro::ground_effect_m(
                     truth.geo.height_m - self.sc.location.alt_m,
@@ -480,9 +480,15 @@ impl Autopilot {
             let m = common::heartbeat(
                 ap,
                 self.sc.vehicle == "fixed_wing",
-                t >= self.armed_from_t,
+                self.vehicle.armed_flag(t),
                 booting,
             );
+            self.send(&m, t, out);
+        }
+        if self.vehicle.sends_landed_state()
+            && self.streams.due(id::EXTENDED_SYS_STATE, boot_us, tol)
+        {
+            let m = common::extended_sys_state(self.vehicle.landed_state(t));
             self.send(&m, t, out);
         }
         if self.streams.due(id::SYSTEM_TIME, boot_us, tol) {
@@ -755,12 +761,6 @@ impl Autopilot {
             _ => {}
         }
     }
-}
-
-fn truth_liftoff(sc: &Scenario) -> Option<f64> {
-    crate::trajectory::Trajectory::new(sc)
-        .ok()
-        .and_then(|t| t.liftoff_s)
 }
 
 #[cfg(test)]

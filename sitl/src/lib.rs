@@ -40,6 +40,7 @@
 //!   `gps.latency_ms`, default 60 ms, earlier); ATTITUDE and
 //!   ATTITUDE_QUATERNION 50 Hz, LOCAL_POSITION_NED 30 Hz (the autopilot's own
 //!   estimate: truth + slowly varying errors); SYSTEM_TIME and HEARTBEAT 1 Hz;
+//!   EXTENDED_SYS_STATE 1 Hz (the land detector; see [`vehicle_state`]);
 //!   TIMESYNC requests 10 Hz (id 111 can be sped up to the IMU rate with
 //!   SET_MESSAGE_INTERVAL, which makes PX4's 500-exchange convergence quick).
 //!   ESTIMATOR_STATUS 1 Hz (valid-output flags only: PX4 names no fused
@@ -51,7 +52,8 @@
 //!   SCALED_PRESSURE 50 Hz; GPS_RAW_INT per fix with `time_usec` = UNIX µs of
 //!   the fix's validity (map it with SYSTEM_TIME); ATTITUDE and
 //!   LOCAL_POSITION_NED 10 Hz; SYSTEM_TIME, HEARTBEAT 1 Hz. HIGHRES_IMU only
-//!   when requested (capped at the IMU rate). Answers TIMESYNC, sends none.
+//!   when requested (capped at the IMU rate), EXTENDED_SYS_STATE too.
+//!   Answers TIMESYNC, sends none.
 //!   EKF_STATUS_REPORT (#193, ardupilotmega dialect, framed raw) at 1 Hz, and
 //!   STATUSTEXT "EKF3 IMU0/IMU1 is using external nav data" once accepted
 //!   estimates have flowed for 1 s without a gap over 300 ms.
@@ -90,6 +92,7 @@ pub mod streams;
 pub mod timesync;
 pub mod trajectory;
 pub mod truth;
+pub mod vehicle_state;
 pub mod wire;
 
 pub use autopilot::Autopilot;

@@ -17,6 +17,7 @@ const SHIPPED: &[(&str, &str)] = &[
     ("figure8", include_str!("../scenarios/figure8.toml")),
     ("cruise", include_str!("../scenarios/cruise.toml")),
     ("air_start", include_str!("../scenarios/air_start.toml")),
+    ("hover", include_str!("../scenarios/hover.toml")),
     (
         "survey_faults",
         include_str!("../scenarios/survey_faults.toml"),
@@ -74,6 +75,11 @@ pub struct Scenario {
     /// PX4 `MAV_ODOM_LP`: stream back the ODOMETRY received (default off, as on PX4).
     #[serde(default)]
     pub px4_odom_loopback: bool,
+    /// How much of the vehicle's state (armed flag, land detector) the
+    /// autopilot sends: `full` (default), `armed` or `none`
+    /// (see `vehicle_state`).
+    #[serde(default)]
+    pub autopilot_state: crate::vehicle_state::AutopilotState,
 }
 
 fn default_vehicle() -> String {

@@ -25,6 +25,7 @@ pub mod id {
     pub const SCALED_IMU2: u32 = 116;
     pub const EKF_STATUS_REPORT: u32 = 193;
     pub const ESTIMATOR_STATUS: u32 = 230;
+    pub const EXTENDED_SYS_STATE: u32 = 245;
     pub const ODOMETRY: u32 = 331;
 }
 
@@ -65,6 +66,7 @@ impl StreamTable {
                 (id::HIGHRES_IMU, imu),
                 (id::TIMESYNC, us(10.0)),
                 (id::ESTIMATOR_STATUS, us(1.0)),
+                (id::EXTENDED_SYS_STATE, us(1.0)),
                 // PX4's own estimate; with MAV_ODOM_LP = 1 the echo of the
                 // companion's (the mock sends only the echo).
                 (id::ODOMETRY, us(30.0)),
@@ -81,6 +83,8 @@ impl StreamTable {
                 (id::HIGHRES_IMU, None),
                 (id::SCALED_IMU2, imu),
                 (id::EKF_STATUS_REPORT, us(1.0)),
+                // ArduCopter streams it only when asked.
+                (id::EXTENDED_SYS_STATE, None),
             ],
         };
         Self {

@@ -200,7 +200,14 @@ pub struct Trajectory {
     spans: Vec<Span>,
     /// Time the vehicle first moves (leaves the ground), s; `None` when it starts moving.
     pub liftoff_s: Option<f64>,
+    /// Time it stops for good back at its lift-off height (within
+    /// [`TOUCHDOWN_HEIGHT_M`]): the touchdown of a flight that lands where
+    /// it took off; `None` otherwise.
+    pub touchdown_s: Option<f64>,
 }
+
+/// A final stop this close to the lift-off height is a landing, m.
+pub const TOUCHDOWN_HEIGHT_M: f64 = 0.5;
 
 impl Trajectory {
     /// Build from a scenario's start state and segments.
@@ -212,6 +219,7 @@ impl Trajectory {
         let mut yaw = sc.start.yaw_deg.to_radians();
         let starts_at_rest = v.norm() < 1e-9;
         let mut liftoff = None;
+        let mut last_motion_end = None;
         for (i, seg) in sc.segments.iter().enumerate() {
             let dur = seg.duration_s();
             let (piece, dyaw) = match seg {
@@ -281,6 +289,7 @@ impl Trajectory {
             if starts_at_rest && liftoff.is_none() && moves {
                 liftoff = Some(t);
             }
+            let moving = moves || v.norm() > 1e-9;
             let span = Span {
                 t0: t,
                 dur,
@@ -295,8 +304,15 @@ impl Trajectory {
             v = end.vel_ned_mps;
             yaw = end.yaw_rad;
             t += dur;
+            if moving {
+                last_motion_end = Some(t);
+            }
             spans.push(span);
         }
+        let touchdown = match (liftoff, last_motion_end) {
+            (Some(_), Some(end)) if v.norm() < 1e-9 && p.z.abs() < TOUCHDOWN_HEIGHT_M => Some(end),
+            _ => None,
+        };
         // A final open-ended hold.
         spans.push(Span {
             t0: t,
@@ -312,6 +328,7 @@ impl Trajectory {
         Ok(Trajectory {
             spans,
             liftoff_s: liftoff,
+            touchdown_s: touchdown,
         })
     }
 

@@ -35,6 +35,8 @@ pub enum GpsTimeSource {
 pub struct Clock {
     unix_minus_boot_us: Option<i64>,
     arrival_minus_boot_us: Option<i64>,
+    /// The latest boot time a message carried, µs.
+    latest_boot_us: Option<u64>,
     /// How many times the UNIX offset was re-synced (after the first).
     pub unix_resyncs: u64,
 }
@@ -44,10 +46,12 @@ impl Clock {
     pub fn reset(&mut self) {
         self.unix_minus_boot_us = None;
         self.arrival_minus_boot_us = None;
+        self.latest_boot_us = None;
     }
 
     /// A message stamped `boot_us` arrived at `arrival_unix_us`.
     pub fn saw_boot_time(&mut self, boot_us: u64, arrival_unix_us: Option<u64>) {
+        self.latest_boot_us = Some(boot_us);
         if let Some(a) = arrival_unix_us {
             self.arrival_minus_boot_us = Some(a as i64 - boot_us as i64);
         }
@@ -103,6 +107,13 @@ impl Clock {
         }
         let boot = arrival_unix_us? as i64 - self.arrival_minus_boot_us?;
         (boot >= 0).then_some((boot as u64, GpsTimeSource::Arrival))
+    }
+
+    /// The boot time of the latest time-stamped message (what a message
+    /// without a time of its own is stamped with: the same in a tlog, a raw
+    /// stream and on a link), `None` before any.
+    pub fn latest_boot_us(&self) -> Option<u64> {
+        self.latest_boot_us
     }
 }
 

@@ -19,6 +19,9 @@
 //!   previous one of the same message is a held value, not a new sample
 //!   (ArduPilot flags `fields_updated = 0x1FFF` on every HIGHRES_IMU, and
 //!   SCALED_IMU carries whatever the compass last gave);
+//! - the autopilot's armed flag (its HEARTBEAT) and land detector
+//!   (EXTENDED_SYS_STATE) become vehicle-state samples, stamped with the
+//!   boot time of the latest time-stamped message;
 //! - the same GPS fix sent twice (same `time_usec`): the copy is dropped;
 //!   GPS messages without a fix (`fix_type` 0 or 1) give no sample.
 //!
@@ -42,7 +45,7 @@ use nalgebra::Vector3;
 
 use crate::config::DecodeConfig;
 use crate::frame::{Frame, message_name};
-use crate::sample::{AutopilotEstimate, Sample};
+use crate::sample::{AutopilotEstimate, LandedState, Sample, VehicleStateSample};
 use clock::{Clock, GpsTimeSource};
 use imu::IntImu;
 use source::{AttFamily, BaroFamily, ImuFamily, SourceLock};
@@ -146,6 +149,7 @@ pub(crate) fn is_decoded(id: u32) -> bool {
             | ATTITUDE_QUATERNION_DATA::ID
             | LOCAL_POSITION_NED_DATA::ID
             | GPS_GLOBAL_ORIGIN_DATA::ID
+            | EXTENDED_SYS_STATE_DATA::ID
     )
 }
 
@@ -363,7 +367,50 @@ impl Decoder {
             MavMessage::GPS_GLOBAL_ORIGIN(m) => {
                 self.emit_estimate(autopilot::from_origin(&m), name, origin, out)
             }
-            _ => {} // HEARTBEAT: handled by accept_system
+            // Only the autopilot's own HEARTBEAT (its other components' say
+            // nothing of the vehicle).
+            MavMessage::HEARTBEAT(m) if is_autopilot_heartbeat(frame) => {
+                let armed = m
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                self.vehicle_state(Some(armed), None, name, out);
+            }
+            MavMessage::EXTENDED_SYS_STATE(m) => {
+                let landed = match m.landed_state {
+                    MavLandedState::MAV_LANDED_STATE_ON_GROUND => Some(LandedState::OnGround),
+                    MavLandedState::MAV_LANDED_STATE_IN_AIR => Some(LandedState::InAir),
+                    MavLandedState::MAV_LANDED_STATE_TAKEOFF => Some(LandedState::Takeoff),
+                    MavLandedState::MAV_LANDED_STATE_LANDING => Some(LandedState::Landing),
+                    MavLandedState::MAV_LANDED_STATE_UNDEFINED => None,
+                };
+                match landed {
+                    Some(l) => self.vehicle_state(None, Some(l), name, out),
+                    None => self.ignore(name, "landed_state undefined"),
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The autopilot's armed flag or landed state, stamped with the boot
+    /// time of the latest time-stamped message (neither carries a time).
+    fn vehicle_state(
+        &mut self,
+        armed: Option<bool>,
+        landed: Option<LandedState>,
+        name: &'static str,
+        out: &mut impl FnMut(Decoded),
+    ) {
+        match self.clock.latest_boot_us() {
+            Some(time_us) => out(Decoded::Sample(Sample::Vehicle(VehicleStateSample {
+                time_us,
+                armed,
+                landed,
+            }))),
+            None => self.ignore(
+                name,
+                "vehicle state: no boot time yet (no time-stamped message before it)",
+            ),
         }
     }
 

@@ -59,6 +59,9 @@ pub struct Estimate {
     pub cov_att_vel_pos: SMatrix<f64, 9, 9>,
     /// Incremented on every reset or jump of the estimate (wraps).
     pub reset_counter: u8,
+    /// This sample's window was taken as rest (zero-velocity, zero-rate and
+    /// tilt updates; see `estimator::airborne` for what vetoes it).
+    pub at_rest: bool,
 }
 
 impl Estimate {

@@ -20,10 +20,12 @@
 //! | `core` | nominal + covariance + history, `predict`/`fuse` |
 //! | `aid/*` | one file per aiding source: gps, baro, mag, zero_velocity, tilt |
 //! | `rest` | rest detector |
+//! | `airborne` | in the air or on the ground (autopilot's word, height) |
 //! | `observability` | rank analysis of the linearized model |
 //! | `earth`, `magfield` | WGS-84 gravity and geodesy; the WMM |
 
 pub mod aid;
+pub mod airborne;
 pub mod core;
 pub mod earth;
 mod estimate;
@@ -50,25 +52,28 @@ use self::aid::gps::{GpsAid, GpsEvent};
 use self::aid::mag::{MagAid, heading_bias_sensitivity, mag_heading};
 use self::aid::tilt::TiltAid;
 use self::aid::zero_velocity::ZeroVelocityAid;
+use self::airborne::Airborne;
 use self::core::Core;
 use self::earth::{Geodetic, LocalFrame};
 use self::magfield::{EarthField, parse_date, wmm_field};
 use self::predict::{Discretization, ProcessNoise};
-use self::rest::{RestDetector, RestThresholds, WindowStats};
+use self::rest::{RestDetector, RestThresholds, RestVeto, WindowStats};
 use self::state::{
     ATT, BA, BBARO, BG, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask, VEL,
     nav_block, yaw_cos_sin,
 };
-use self::update::AidStatus;
+use self::update::{AidStatus, Outcome};
 use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
 
 /// A longer IMU gap than this resets the estimator, s.
 const MAX_IMU_GAP_S: f64 = 1.0;
 /// Gaps longer than this are integrated in sub-steps of at most this, s.
 const MAX_IMU_STEP_S: f64 = 0.02;
-/// A take-off or landing passes through the rotor-wash zone within this long
-/// after the last rest, µs.
+/// A take-off passes through the rotor-wash zone within this long after the
+/// last rest, µs.
 const GROUND_EFFECT_MAX_US: u64 = 5_000_000;
+/// Sinking faster than this into the rotor-wash zone is a landing, m/s.
+const LANDING_DESCENT_MPS: f64 = 0.2;
 
 /// Counters of what the estimator saw and did (for summaries).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -84,6 +89,19 @@ pub struct EstimatorCounters {
     /// The rate of the IMU samples integrated (gaps over 1 s and
     /// non-increasing stamps excluded).
     pub imu_rate: ImuRate,
+    /// IMU time treated as rest (alignment, zero-velocity, zero-rate and
+    /// tilt updates), µs.
+    pub rest_us: u64,
+    /// IMU time the rest test found quiet but a veto overruled, µs, per
+    /// [`RestVeto::ALL`].
+    pub rest_vetoed_us: [u64; RestVeto::COUNT],
+}
+
+impl EstimatorCounters {
+    /// Seconds treated as rest.
+    pub fn rest_s(&self) -> f64 {
+        self.rest_us as f64 * 1e-6
+    }
 }
 
 /// Why the estimator was reset.
@@ -111,6 +129,7 @@ pub struct Estimator {
     core: Core,
     mode: NavMode,
     rest: RestDetector,
+    airborne: Airborne,
     gps: GpsAid,
     baro: BaroAid,
     mag: MagAid,
@@ -129,6 +148,8 @@ pub struct Estimator {
     ground_down_m: Option<f64>,
     /// When the vehicle last rested (or started in the air), µs.
     ground_time_us: u64,
+    /// It sank into the rotor-wash zone and has not left it (a landing).
+    descended_to_ground: bool,
     /// Declination used at alignment (to correct yaw when the location becomes known).
     declination_used_rad: f64,
     /// Interval before the latest IMU sample, s.
@@ -177,6 +198,7 @@ impl Estimator {
             core: new_core(opts, mask),
             mode: NavMode::Waiting,
             rest: new_rest(opts),
+            airborne: Airborne::new(&opts.zupt),
             gps: GpsAid::new(&lag_adjusted_gps(opts)),
             baro: BaroAid::new(&opts.baro),
             mag: MagAid::new(&lag_adjusted_mag(opts)),
@@ -192,6 +214,7 @@ impl Estimator {
             last_baro_alt_m: None,
             ground_down_m: None,
             ground_time_us: 0,
+            descended_to_ground: false,
             declination_used_rad: 0.0,
             yaw_floor_std_rad: 0.0,
             last_imu_dt_s: 0.0,
@@ -289,6 +312,7 @@ impl Estimator {
         self.core = new_core(&self.opts, self.static_mask);
         self.mode = NavMode::Waiting;
         self.rest.clear();
+        self.airborne.on_estimator_reset();
         self.mag.clear();
         self.baro.clear();
         self.zupt.clear();
@@ -304,6 +328,7 @@ impl Estimator {
         self.last_gps = None;
         self.last_baro_alt_m = None;
         self.ground_down_m = None;
+        self.descended_to_ground = false;
         self.start_offset_ned_m = Vector3::zeros();
         self.mag.model = if self.opts.gps.enabled {
             None
@@ -331,6 +356,10 @@ impl Estimator {
             Sample::Baro(s) => self.on_baro(s),
             Sample::Mag(s) => self.on_mag(s),
             Sample::Gps(s) => self.on_gps(s),
+            Sample::Vehicle(v) => {
+                self.airborne.on_vehicle_state(v);
+                None
+            }
         };
         self.guard_finite();
         out
@@ -387,13 +416,12 @@ impl Estimator {
         self.rest.push(s.time_us, s.gyro_radps, s.accel_mps2);
         // The window statistics, once per sample, for every rest decision.
         let stats = self.rest.stats();
-        let at_rest = stats.is_some_and(|st| {
-            self.rest.is_rest(&st, self.core.gravity_mps2())
-                && !self.gps_says_moving(s.time_us)
-                && !self.attitude_says_moving(&st)
-        });
+        let at_rest = self.rest_decision(s.time_us, dt, stats.as_ref());
 
         if self.mode == NavMode::Waiting {
+            if at_rest {
+                self.airborne.on_rest();
+            }
             self.try_initialize(s, at_rest);
             return None;
         }
@@ -414,6 +442,7 @@ impl Estimator {
         if at_rest {
             self.ground_down_m = Some(self.core.x.pos_ned_m.z);
             self.ground_time_us = s.time_us;
+            self.airborne.on_rest();
         }
         self.update_mode(s.time_us, at_rest);
         self.guard_finite();
@@ -421,7 +450,7 @@ impl Estimator {
             return None;
         }
         self.counters.estimates += 1;
-        Some(self.estimate(s))
+        Some(self.estimate(s, at_rest))
     }
 
     /// Count an integrated IMU interval; warn once when the stream proves
@@ -441,6 +470,40 @@ impl Estimator {
         }
     }
 
+    /// Rest over the window ending at `time_us`: the IMU's test passes and
+    /// no veto overrules it (counted, with the interval `dt` before it).
+    fn rest_decision(&mut self, time_us: u64, dt: f64, stats: Option<&WindowStats>) -> bool {
+        if self.mode != NavMode::Waiting {
+            self.airborne
+                .on_estimate_height(time_us, -self.core.x.pos_ned_m.z);
+        }
+        // Asked on every sample: the take-off latch follows the height.
+        let in_air = self.airborne.in_air(time_us);
+        let Some(st) = stats.filter(|st| self.rest.is_rest(st, self.core.gravity_mps2())) else {
+            return false;
+        };
+        let veto = in_air.map(RestVeto::InAir).or_else(|| {
+            if self.gps_says_moving(time_us) {
+                Some(RestVeto::GpsSpeed)
+            } else if self.attitude_says_moving(st) {
+                Some(RestVeto::EstimatedMotion)
+            } else {
+                None
+            }
+        });
+        let dt_us = (dt * 1e6).round() as u64;
+        match veto {
+            None => {
+                self.counters.rest_us += dt_us;
+                true
+            }
+            Some(v) => {
+                self.counters.rest_vetoed_us[v.index()] += dt_us;
+                false
+            }
+        }
+    }
+
     /// A recent (≤ 1 s) 3-D fix with a valid velocity faster than
     /// `zupt.gps_speed_max_mps` vetoes the IMU's rest detector.
     fn gps_says_moving(&self, time_us: u64) -> bool {
@@ -457,7 +520,9 @@ impl Estimator {
     /// Once aligned, the estimate sharpens the IMU's rest test: the window's
     /// bias-corrected rate must be below `zupt.rate_max_aligned_radps`, and its
     /// bias-corrected specific force, rotated to NED, must have a horizontal
-    /// part below `zupt.horizontal_accel_max_mps2`. The raw test must allow
+    /// part below `zupt.horizontal_accel_max_mps2` (and its vertical part
+    /// within that of gravity), and its vertical speed must not be clearly
+    /// (3σ) above `zupt.gps_speed_max_mps`. The raw test must allow
     /// for the whole turn-on gyro bias (1 °/s) and only sees |f|, so a slow
     /// pitch-up or a 2 m/s² take-off roll would otherwise pass as rest, and
     /// the zero-rate update would corrupt the gyro bias with the rotation.
@@ -466,9 +531,21 @@ impl Estimator {
             return false;
         }
         let z = &self.opts.zupt;
-        let rate = st.mean_gyro - self.core.x.gyro_bias_radps;
+        let x = &self.core.x;
+        let rate = st.mean_gyro - x.gyro_bias_radps;
+        let f_ned = x.q_nb * (st.mean_accel - x.accel_bias_mps2);
+        // At rest f = −g: vertically too (a lift-off's first 0.5 s, a
+        // landing's flare), where the raw test allows |f| ± 0.5 m/s².
+        let vertical_mps2 = (f_ned.z + self.core.gravity_mps2()).abs();
+        // The baro-inertial vertical speed, when clearly non-zero: a climb
+        // at constant speed is quiet to the IMU.
+        let v_d = x.vel_ned_mps.z;
+        let climbing =
+            v_d.abs() > z.gps_speed_max_mps && v_d * v_d > 9.0 * self.core.p[(VEL + 2, VEL + 2)];
         rate.norm() > z.rate_max_aligned_radps
-            || self.horizontal_specific_force_mps2(st) > z.horizontal_accel_max_mps2
+            || f_ned.xy().norm() > z.horizontal_accel_max_mps2
+            || vertical_mps2 > z.horizontal_accel_max_mps2
+            || climbing
     }
 
     /// The horizontal part of the window's bias-corrected specific force,
@@ -481,9 +558,14 @@ impl Estimator {
     /// Zero-velocity / zero-rate / tilt updates when the IMU says quiet.
     fn quiet_updates(&mut self, time_us: u64, at_rest: bool, stats: &WindowStats) {
         if at_rest {
-            self.zupt.on_rest(&mut self.core, time_us, &stats.mean_gyro);
-            self.tilt
-                .on_quiet(&mut self.core, time_us, &stats.mean_accel, 1.0);
+            // A zero velocity the gate rejects says the vehicle moves: then
+            // neither its rate nor its specific force is rest's either.
+            if self.zupt.on_rest(&mut self.core, time_us, &stats.mean_gyro)
+                != Some(Outcome::Rejected)
+            {
+                self.tilt
+                    .on_quiet(&mut self.core, time_us, &stats.mean_accel, 1.0);
+            }
         } else if self.mode == NavMode::DeadReckoning
             && (stats.mean_accel.norm() - self.core.gravity_mps2()).abs() < 0.3
             && stats.mean_gyro.norm() < 0.2
@@ -876,16 +958,30 @@ impl Estimator {
             self.counters.nonfinite_inputs += 1;
             return None;
         }
-        self.last_baro_alt_m = Some(pressure_altitude_m(s.pressure_pa));
+        let alt_m = pressure_altitude_m(s.pressure_pa);
+        self.last_baro_alt_m = Some(alt_m);
+        if self.opts.baro.enabled {
+            self.airborne.on_baro_altitude(s.time_us, alt_m);
+        }
         if self.mode == NavMode::Waiting {
             return None;
         }
         let gps_height = self.opts.gps.fuse_height
             && self.gps.pos.since_fused_s(s.time_us) < self.opts.gps.timeout_s;
-        let near_ground = self.ground_down_m.is_some_and(|g| {
-            g - self.core.x.pos_ned_m.z < self.opts.baro.ground_effect_height_m
-                && s.time_us.saturating_sub(self.ground_time_us) < GROUND_EFFECT_MAX_US
-        });
+        // The rotor-wash zone: within `ground_effect_height_m` of the ground
+        // the vehicle last rested on, shortly after that rest (a take-off)
+        // or after descending into it (a landing: rest comes back only once
+        // the autopilot's land detector has confirmed the touchdown).
+        let height_m = self.ground_down_m.map(|g| g - self.core.x.pos_ned_m.z);
+        let in_zone = height_m.is_some_and(|h| h < self.opts.baro.ground_effect_height_m);
+        if !in_zone {
+            self.descended_to_ground = false;
+        } else if self.core.x.vel_ned_mps.z > LANDING_DESCENT_MPS {
+            self.descended_to_ground = true;
+        }
+        let near_ground = in_zone
+            && (s.time_us.saturating_sub(self.ground_time_us) < GROUND_EFFECT_MAX_US
+                || self.descended_to_ground);
         if let Some(BaroEvent::Reset { height }) =
             self.baro.fuse(&mut self.core, s, gps_height, near_ground)
         {
@@ -1023,7 +1119,7 @@ impl Estimator {
         )
     }
 
-    fn estimate(&self, s: &ImuSample) -> Estimate {
+    fn estimate(&self, s: &ImuSample, at_rest: bool) -> Estimate {
         let x = &self.core.x;
         let p = &self.core.p;
         // Output predictor over the IMU's own lag (`imu.lag_ms`): the state
@@ -1069,6 +1165,7 @@ impl Estimator {
             att_std_rpy_rad: self.att_std_rpy(&q_nb),
             cov_att_vel_pos: nav_block(p),
             reset_counter: self.reset_counter,
+            at_rest,
         }
     }
 }

@@ -183,6 +183,15 @@ pub struct ZuptOptions {
     /// rate, rad/s, and horizontal specific force in NED, m/s², still at rest.
     pub rate_max_aligned_radps: f64,
     pub horizontal_accel_max_mps2: f64,
+    /// No rest while the autopilot says the vehicle flies (EXTENDED_SYS_STATE
+    /// landed_state; a disarm after an armed HEARTBEAT means it is down);
+    /// see `estimator::airborne`.
+    pub use_autopilot_state: bool,
+    /// Without the autopilot's word: taken off once this far above where it
+    /// last rested (baro height), m, and no rest until it is back within
+    /// `landed_height_m` of that height.
+    pub takeoff_height_m: f64,
+    pub landed_height_m: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

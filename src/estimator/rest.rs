@@ -5,6 +5,47 @@
 
 use nalgebra::Vector3;
 
+use super::airborne::InAir;
+
+/// Why a window the IMU's test found quiet was not taken as rest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RestVeto {
+    /// The vehicle flies (see `estimator::airborne`).
+    InAir(InAir),
+    /// A recent GPS fix is faster than `zupt.gps_speed_max_mps`.
+    GpsSpeed,
+    /// Once aligned: the bias-corrected rate or the horizontal specific
+    /// force says it turns or accelerates.
+    EstimatedMotion,
+}
+
+impl RestVeto {
+    /// Every veto, in the order of the counters' arrays.
+    pub const ALL: [RestVeto; 4] = [
+        RestVeto::InAir(InAir::LandDetector),
+        RestVeto::InAir(InAir::Height),
+        RestVeto::GpsSpeed,
+        RestVeto::EstimatedMotion,
+    ];
+    pub const COUNT: usize = RestVeto::ALL.len();
+
+    pub fn index(self) -> usize {
+        match self {
+            RestVeto::InAir(a) => a.index(),
+            RestVeto::GpsSpeed => InAir::ALL.len(),
+            RestVeto::EstimatedMotion => InAir::ALL.len() + 1,
+        }
+    }
+
+    pub fn describe(self) -> &'static str {
+        match self {
+            RestVeto::InAir(a) => a.describe(),
+            RestVeto::GpsSpeed => "GPS speed",
+            RestVeto::EstimatedMotion => "estimated rotation or acceleration",
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Entry {
     time_us: u64,

@@ -667,6 +667,7 @@ mod tests {
             att_std_rpy_rad: Vector3::new(0.01, 0.01, 0.05),
             cov_att_vel_pos: SMatrix::zeros(),
             reset_counter: 3,
+            at_rest: false,
         };
         let want = "123456789,navigating,,,,,,,1.2500,-0.5000,0.0100,";
         let rows = 5000; // ~150 bytes each: several buffer flushes
@@ -722,6 +723,7 @@ mod tests {
             att_std_rpy_rad: Vector3::repeat(-wide(4).to_radians()),
             cov_att_vel_pos: SMatrix::zeros(),
             reset_counter: u8::MAX,
+            at_rest: false,
         };
         let mut w = EstimatesCsv::new(Vec::new()).unwrap();
         w.write(&e).unwrap();

@@ -256,6 +256,7 @@ mod tests {
             att_std_rpy_rad: Vector3::new(0.01, 0.014, 0.017),
             cov_att_vel_pos: cov,
             reset_counter: 3,
+            at_rest: false,
         }
     }
 

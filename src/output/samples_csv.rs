@@ -1,7 +1,9 @@
 //! `mavnav decode`: the decoded samples as CSV, one row per sample, the
 //! contract between the decoder and everything downstream.
 //!
-//! Header (exactly): [`HEADER`]. `sensor` is `imu`, `mag`, `baro` or `gps`;
+//! Header (exactly): [`HEADER`]. `sensor` is `imu`, `mag`, `baro` or `gps`
+//! (the autopilot's armed flag and landed state are not sensor rows: the
+//! summary counts them as `vehicle`);
 //! `time_usec` is on the autopilot's boot clock; SI units except the magnetic
 //! field (gauss); body FRD; cells a sensor does not fill are empty (also
 //! `temperature_c` when unknown, `vn`/`ve` when ground speed or course is
@@ -54,7 +56,11 @@ impl<W: Write> SamplesCsv<W> {
         })
     }
 
+    /// Write the row of a sensor sample (a vehicle-state sample has none).
     pub fn write(&mut self, s: &Sample) -> std::io::Result<()> {
+        if let Sample::Vehicle(_) = s {
+            return Ok(());
+        }
         self.line.clear();
         format_row(&mut self.line, s);
         self.w.write_all(self.line.as_bytes())
@@ -79,10 +85,15 @@ fn opt(out: &mut String, v: Option<f64>, d: usize) {
     }
 }
 
-/// One row (with newline) appended to `out`. 23 columns, 22 commas.
+/// One row (with newline) appended to `out`. 23 columns, 22 commas. A
+/// vehicle-state sample is not a sensor row: nothing is appended.
 pub fn format_row(out: &mut String, s: &Sample) {
+    if let Sample::Vehicle(_) = s {
+        return;
+    }
     let _ = write!(out, "{},{},", s.time_us(), s.kind().name());
     match s {
+        Sample::Vehicle(_) => {}
         Sample::Imu(m) => {
             for v in m.accel_mps2.iter() {
                 num(out, *v, 6);

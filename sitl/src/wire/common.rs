@@ -40,6 +40,14 @@ pub fn heartbeat(
     })
 }
 
+/// EXTENDED_SYS_STATE: the land detector's verdict (no VTOL).
+pub fn extended_sys_state(landed: MavLandedState) -> MavMessage {
+    MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+        landed_state: landed,
+    })
+}
+
 /// SYSTEM_TIME: UNIX µs and boot ms.
 pub fn system_time(unix_us: u64, boot_us: u64) -> MavMessage {
     MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {

@@ -75,7 +75,8 @@ impl ZeroVelocityAid {
         self.limit.clear();
     }
 
-    /// Fuse at `rate_hz` while at rest. `mean_gyro` is the rest window's mean.
+    /// Fuse at `rate_hz` while at rest. `mean_gyro` is the rest window's
+    /// mean. A rejected zero velocity skips the zero rate.
     pub fn on_rest(
         &mut self,
         core: &mut Core,
@@ -90,6 +91,10 @@ impl ZeroVelocityAid {
         }
         let m = zero_velocity_measurement(&core.x, self.opts.velocity_noise_mps);
         let o = core.fuse(&m, &self.gate, &[], &mut self.velocity, time_us);
+        if o == Outcome::Rejected {
+            // Moving after all: the rate is not the gyro bias.
+            return Some(o);
+        }
         let m = zero_rate_measurement(
             mean_gyro,
             &core.x,
