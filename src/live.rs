@@ -112,6 +112,10 @@ pub struct LiveReport {
     pub aid: [crate::estimator::update::AidStatus; 8],
     pub gps_resets: u64,
     pub baro_resets: u64,
+    /// IMU time treated as rest so far, µs, and at the end the summary's
+    /// rest line (what vetoed it).
+    pub rest_us: u64,
+    pub rest: String,
     /// Modes the estimator went through (waiting, aligning, navigating, dead_reckoning).
     pub modes_seen: [bool; 4],
     /// The filter's standard deviations of every estimate sent, when
@@ -177,7 +181,7 @@ impl LiveReport {
         };
         format!(
             // Most important first: a narrow terminal cuts the end.
-            "{:<14} | fusion seen: {:<7} | sent {:>6} | latency p50 {} ms p99 {} ms | imu {:>7} ({:.0} Hz) gps {:>5} | acks {}/{} | resets {}",
+            "{:<14} | fusion seen: {:<7} | sent {:>6} | latency p50 {} ms p99 {} ms | imu {:>7} ({:.0} Hz) gps {:>5} | acks {}/{} | resets {} | rest {:.1} s",
             self.mode.map(|m| m.name()).unwrap_or("no data"),
             self.fusion.fusion.name(),
             self.sent,
@@ -188,7 +192,8 @@ impl LiveReport {
             self.samples[3],
             self.acks_accepted,
             self.stream_requests,
-            self.resets
+            self.resets,
+            self.rest_us as f64 * 1e-6
         )
     }
 }
@@ -513,6 +518,7 @@ pub async fn run_live(
                     warn!("autopilot reboot: estimator reset, streams re-requested");
                 }
                 report.resets = est.counters.resets;
+                report.rest_us = est.counters.rest_us;
                 let mode = est.mode();
                 if o.statustext && last_mode != Some(mode) {
                     let quiet = last_statustext.is_some_and(|t| t.elapsed() < Duration::from_secs(2));
@@ -544,6 +550,7 @@ pub async fn run_live(
     report.aid = est.aid_status();
     report.gps_resets = est.gps_resets();
     report.baro_resets = est.baro_resets();
+    report.rest = crate::replay::rest_line(&est.counters);
     Ok(report)
 }
 
@@ -587,6 +594,7 @@ impl std::fmt::Display for LiveReport {
             "  autopilot reboots {}; estimator resets {}; GPS resets {}; baro resets {}",
             self.reboots, self.resets, self.gps_resets, self.baro_resets
         )?;
+        writeln!(f, "  rest: {}", self.rest)?;
         writeln!(f, "  fusion seen: {}", self.fusion)
     }
 }

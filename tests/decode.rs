@@ -9,7 +9,7 @@ use mavnav::config::Config;
 use mavnav::decode::clock::GpsTimeSource;
 use mavnav::decode::{DecodeStats, Decoded, Decoder, FrameOrigin, Rejected};
 use mavnav::frame::Frame;
-use mavnav::sample::{AutopilotEstimate, LandedState, Sample, SensorKind, VehicleStateSample};
+use mavnav::sample::{AutopilotEstimate, LandedState, Sample, VehicleStateSample};
 use nalgebra::Vector3;
 
 use crate::common::header;
@@ -527,11 +527,9 @@ fn sensor_data_before_any_heartbeat_is_kept_provisionally() {
         (1, None, highres(3000, 0x3F)),
     ];
     let (out, stats) = decode(&cfg(""), &msgs);
-    let times: Vec<u64> = samples(&out)
-        .iter()
-        .filter(|s| s.kind() != SensorKind::Vehicle)
-        .map(|s| s.time_us())
-        .collect();
+    // (The heartbeat that takes over gives no vehicle state: the boot time
+    // known then was system 5's.)
+    let times: Vec<u64> = samples(&out).iter().map(|s| s.time_us()).collect();
     assert_eq!(
         times,
         vec![1000, 3000],
@@ -702,4 +700,43 @@ fn the_autopilots_armed_flag_and_land_detector_become_vehicle_states() {
     };
     assert_eq!(ignored("no boot time yet"), 1);
     assert_eq!(ignored("landed_state undefined"), 1);
+}
+
+#[test]
+fn only_the_autopilot_component_says_whether_the_vehicle_flies() {
+    // A companion process on the autopilot's system id whose HEARTBEAT
+    // names an autopilot type, disarmed: not the vehicle's armed flag.
+    let companion_hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        base_mode: MavModeFlag::empty(),
+        mavlink_version: 3,
+        ..Default::default()
+    });
+    let state = MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+        landed_state: MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+    });
+    let mut d = Decoder::new(&cfg("").decode);
+    let mut out = Vec::new();
+    let frames = [
+        (1u8, px4_heartbeat()),
+        (1, highres(1000, 0x3F)),
+        (191, companion_hb),
+        (191, state),
+    ];
+    for (i, (compid, m)) in frames.iter().enumerate() {
+        let h = mavlink::MavHeader {
+            system_id: 1,
+            component_id: *compid,
+            sequence: i as u8,
+        };
+        let f = Frame::from_message(MavlinkVersion::V2, h, m);
+        d.decode(&f, FrameOrigin::default(), &mut |x| out.push(x));
+    }
+    let vehicle: Vec<Sample> = samples(&out)
+        .into_iter()
+        .filter(|s| matches!(s, Sample::Vehicle(_)))
+        .collect();
+    assert!(vehicle.is_empty(), "{vehicle:?}");
 }

@@ -144,3 +144,17 @@ fn the_hover_holds_its_position_without_rest() {
     // from a tilt (README): the tilt error is the mock's draw, ≈ b_a / g.
     assert!(r.tilt_rms_deg <= 1.0, "tilt {}", r.tilt_rms_deg);
 }
+
+#[test]
+fn a_flight_that_starts_in_the_air_never_rests() {
+    // The air start: in the air from the first sample; the ArduPilot stream
+    // has only the armed flag, so it is the air start itself that says so.
+    let sc = Scenario::load("air_start").unwrap();
+    for flavour in [Flavour::Px4, Flavour::ArduPilot] {
+        let dir = tempfile::tempdir().unwrap();
+        let (tlog, truth) = (dir.path().join("f.tlog"), dir.path().join("t.csv"));
+        record(&sc, flavour, &tlog, &truth).unwrap();
+        let rep = run_replay(&tlog, &Config::embedded_default(), false, None, false).unwrap();
+        assert_eq!(rep.counters.rest_us, 0, "{flavour}: {rep}");
+    }
+}

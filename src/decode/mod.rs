@@ -52,6 +52,10 @@ use source::{AttFamily, BaroFamily, ImuFamily, SourceLock};
 use system::SystemFilter;
 pub use system::is_autopilot_heartbeat;
 
+/// The autopilot's component id (its armed flag and land detector are
+/// taken from it alone).
+const MAV_COMP_ID_AUTOPILOT1: u8 = 1;
+
 /// Why a field made a sample invalid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub struct Rejected {
@@ -241,7 +245,13 @@ impl Decoder {
     /// Decode one CRC-checked frame; samples and estimates go to `out`.
     pub fn decode(&mut self, frame: &Frame, origin: FrameOrigin, out: &mut impl FnMut(Decoded)) {
         let name = self.count(frame.msgid);
-        if !self.system.accept(frame, name, origin, &mut self.stats) || !is_decoded(frame.msgid) {
+        let locked = self.stats.autopilot_sysid;
+        let accepted = self.system.accept(frame, name, origin, &mut self.stats);
+        if locked.is_some() && self.stats.autopilot_sysid != locked {
+            // Another system took over: the clock was the old one's.
+            self.clock.reset();
+        }
+        if !accepted || !is_decoded(frame.msgid) {
             return;
         }
         let msg = match frame.parse() {
@@ -368,12 +378,17 @@ impl Decoder {
                 self.emit_estimate(autopilot::from_origin(&m), name, origin, out)
             }
             // Only the autopilot's own HEARTBEAT (its other components' say
-            // nothing of the vehicle).
-            MavMessage::HEARTBEAT(m) if is_autopilot_heartbeat(frame) => {
+            // nothing of the vehicle, even one that names an autopilot type).
+            MavMessage::HEARTBEAT(m)
+                if is_autopilot_heartbeat(frame) && frame.compid == MAV_COMP_ID_AUTOPILOT1 =>
+            {
                 let armed = m
                     .base_mode
                     .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
                 self.vehicle_state(Some(armed), None, name, out);
+            }
+            MavMessage::EXTENDED_SYS_STATE(_) if frame.compid != MAV_COMP_ID_AUTOPILOT1 => {
+                self.ignore(name, "not from the autopilot's component (1)")
             }
             MavMessage::EXTENDED_SYS_STATE(m) => {
                 let landed = match m.landed_state {

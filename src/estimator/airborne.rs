@@ -27,6 +27,9 @@
 //!    ground up with it; it is taken anew at the first rest after the
 //!    autopilot says the vehicle is down (it may have landed elsewhere).
 //!
+//! An air start (no rest before the estimator started) sets the latch with
+//! no ground known: only the autopilot's word brings rest back.
+//!
 //! Each answer names its evidence, so the summary can say what vetoed rest.
 //! What this cannot tell without the autopilot's word: a hover below
 //! `zupt.takeoff_height_m` from a landing, and a landing at another height
@@ -46,12 +49,19 @@ const BARO_FRESH_US: u64 = 1_000_000;
 /// drifts with the weather by ≈ 1 hPa/h ≈ 0.002 m/s; a climb is ≥ 0.1 m/s.
 pub const GROUND_FOLLOW_MPS: f64 = 0.02;
 
+/// A stamp `t` is fresh at `now` for `max_us` (a stamp from the future,
+/// e.g. the old boot clock after a reboot, is not).
+fn fresh(now: u64, t: u64, max_us: u64) -> bool {
+    now >= t && now - t <= max_us
+}
+
 /// Why the vehicle is taken to be in the air.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InAir {
     /// The autopilot's land detector says so.
     LandDetector,
-    /// It climbed above `zupt.takeoff_height_m` and has not come back down.
+    /// It climbed above `zupt.takeoff_height_m` and has not come back down,
+    /// or it started in the air (an air start) and has not been seen down.
     Height,
 }
 
@@ -66,7 +76,7 @@ impl InAir {
     pub fn describe(self) -> &'static str {
         match self {
             InAir::LandDetector => "autopilot says in the air",
-            InAir::Height => "above the ground it rested on",
+            InAir::Height => "above the ground it rested on, or never seen on it",
         }
     }
 }
@@ -83,10 +93,11 @@ struct Height {
 impl Height {
     fn above_ground_m(&self, time_us: u64) -> Option<f64> {
         let (up, t) = self.now?;
-        (time_us.saturating_sub(t) <= BARO_FRESH_US).then_some(up - self.ground?.0)
+        fresh(time_us, t, BARO_FRESH_US).then_some(up - self.ground?.0)
     }
 
-    /// At rest: the ground is here (`retake`), or moves towards here at
+    /// At rest: the ground is here (`retake`, or below the ground: a quiet
+    /// climb cannot go down), or moves up towards here at
     /// [`GROUND_FOLLOW_MPS`] at most.
     fn rest_here(&mut self, retake: bool) {
         let Some((up, t)) = self.now else {
@@ -95,7 +106,7 @@ impl Height {
         self.ground = Some(match self.ground {
             Some((g, tg)) if !retake => {
                 let max_m = GROUND_FOLLOW_MPS * t.saturating_sub(tg) as f64 * 1e-6;
-                (g + (up - g).clamp(-max_m, max_m), t)
+                (g + (up - g).min(max_m), t)
             }
             _ => (up, t),
         });
@@ -139,11 +150,17 @@ impl Airborne {
         }
     }
 
-    /// After an estimator reset: the local frame is new, so the estimate's
-    /// ground is gone; what the autopilot said and the baro's ground stay
-    /// (the vehicle is where it was).
+    /// After an estimator reset (an IMU gap, an autopilot reboot): the local
+    /// frame is new, so the estimate's ground is gone, and the time stamps
+    /// may be on a new boot clock, so what the autopilot said and the latest
+    /// baro are forgotten until they come again. The baro's ground (an
+    /// absolute pressure altitude) and the take-off latch stay: the vehicle
+    /// is where it was.
     pub fn on_estimator_reset(&mut self) {
         self.estimate = Height::default();
+        self.baro.now = None;
+        self.landed = None;
+        self.armed = None;
     }
 
     pub fn on_vehicle_state(&mut self, s: &VehicleStateSample) {
@@ -170,8 +187,8 @@ impl Airborne {
     /// [`BARO_SMOOTHING_S`]; restarted after a gap).
     pub fn on_baro_altitude(&mut self, time_us: u64, alt_m: f64) {
         let smoothed = match self.baro.now {
-            Some((_, t)) if time_us <= t => return, // not newer: ignored
-            Some((prev, t)) if time_us - t <= BARO_FRESH_US => {
+            Some((_, t)) if time_us == t => return, // the same instant again
+            Some((prev, t)) if time_us > t && time_us - t <= BARO_FRESH_US => {
                 let dt = (time_us - t) as f64 * 1e-6;
                 prev + dt / (BARO_SMOOTHING_S + dt) * (alt_m - prev)
             }
@@ -186,6 +203,12 @@ impl Airborne {
         self.estimate.now = Some((up_m, time_us));
     }
 
+    /// The estimator started in the air (no rest seen): flying, with no
+    /// ground known, until the autopilot says it is down.
+    pub fn on_air_start(&mut self) {
+        self.took_off = true;
+    }
+
     /// The vehicle rests here: the ground for the height test (see the
     /// module docs for how far it may move).
     pub fn on_rest(&mut self) {
@@ -197,7 +220,7 @@ impl Airborne {
     /// In the air at `time_us`, and on what evidence; `None`: on the ground
     /// or not known to fly (the IMU's rest test decides).
     pub fn in_air(&mut self, time_us: u64) -> Option<InAir> {
-        let fresh = |t: u64| time_us.saturating_sub(t) <= STATE_FRESH_US;
+        let fresh = |t: u64| fresh(time_us, t, STATE_FRESH_US);
         if let Some((l, t)) = self.landed
             && fresh(t)
         {
@@ -209,14 +232,15 @@ impl Airborne {
         {
             return None;
         }
+        // No height above a known ground: the latch stays as it is.
         let h = self
             .baro
             .above_ground_m(time_us)
-            .or_else(|| self.estimate.above_ground_m(time_us))?;
-        if self.took_off && h < self.landed_height_m {
-            self.took_off = false;
-        } else if !self.took_off && h > self.takeoff_height_m {
-            self.took_off = true;
+            .or_else(|| self.estimate.above_ground_m(time_us));
+        match h {
+            Some(h) if self.took_off && h < self.landed_height_m => self.took_off = false,
+            Some(h) if !self.took_off && h > self.takeoff_height_m => self.took_off = true,
+            _ => {}
         }
         self.took_off.then_some(InAir::Height)
     }
@@ -256,8 +280,53 @@ mod tests {
         assert_eq!(a.in_air(1_500_000), Some(InAir::LandDetector));
         a.on_vehicle_state(&state(2.0, None, Some(LandedState::OnGround)));
         assert_eq!(a.in_air(2_500_000), None);
-        // Stale: the height test takes over (no height yet: not known to fly).
-        assert_eq!(a.in_air(6_000_000), None);
+        // On the ground at 100 m, then 10 m up: while the "on ground" is
+        // fresh it wins; once stale the height test takes over.
+        let t = baro(&mut a, 2.0, 1.0, 100.0);
+        a.on_rest();
+        assert_eq!(a.in_air(t), None);
+        let t = baro(&mut a, 3.0, 1.5, 110.0);
+        assert_eq!(a.in_air(t), None, "fresh word: on the ground");
+        let t = baro(&mut a, 4.5, 1.0, 110.0);
+        assert_eq!(a.in_air(t), Some(InAir::Height), "stale word: the height");
+        // A stamp from the future (the old boot clock) is not fresh either.
+        a.on_vehicle_state(&state(100.0, None, Some(LandedState::OnGround)));
+        assert_eq!(a.in_air(t), Some(InAir::Height));
+    }
+
+    #[test]
+    fn a_reboot_forgets_the_old_clocks_stamps() {
+        let mut a = det();
+        baro(&mut a, 300.0, 2.0, 100.0);
+        a.on_rest();
+        a.on_vehicle_state(&state(301.0, Some(true), Some(LandedState::OnGround)));
+        a.on_estimator_reset();
+        // The new boot: a climb to 10 m is seen (the baro's ground stays).
+        let t = baro(&mut a, 1.0, 3.0, 110.0);
+        assert_eq!(a.in_air(t), Some(InAir::Height));
+    }
+
+    #[test]
+    fn the_latch_holds_without_a_height_and_the_ground_drops_at_once() {
+        let mut a = det();
+        let t = baro(&mut a, 0.0, 2.0, 100.0);
+        a.on_rest();
+        let t2 = baro(&mut a, 2.0, 3.0, 110.0);
+        assert!(t2 > t);
+        assert_eq!(a.in_air(t2), Some(InAir::Height));
+        // The baro goes stale: still in the air.
+        assert_eq!(a.in_air(t2 + 1_500_000), Some(InAir::Height));
+        // A ground taken high (a roof) drops at once to a lower rest.
+        let mut a = det();
+        baro(&mut a, 0.0, 2.0, 120.0);
+        a.on_rest();
+        let t = baro(&mut a, 3.0, 2.0, 100.0);
+        a.on_rest();
+        let t = baro(&mut a, t as f64 * 1e-6 + 0.02, 1.0, 100.0);
+        a.on_rest();
+        assert_eq!(a.in_air(t), None);
+        let t = baro(&mut a, t as f64 * 1e-6 + 10.0, 3.0, 110.0);
+        assert_eq!(a.in_air(t), Some(InAir::Height));
     }
 
     #[test]
@@ -286,10 +355,12 @@ mod tests {
         let t = baro(&mut a, 2.0, 5.0, 510.0);
         assert_eq!(a.in_air(t), Some(InAir::Height));
         a.on_vehicle_state(&state(7.0, Some(true), None));
-        assert_eq!(a.in_air(t + 20_000), Some(InAir::Height));
+        let t = baro(&mut a, 7.0, 1.1, 510.0);
+        assert_eq!(a.in_air(t), Some(InAir::Height), "armed, 10 m up");
         // Landed on a roof 10 m up and disarmed: down.
-        a.on_vehicle_state(&state(8.0, Some(false), None));
-        assert_eq!(a.in_air(8_100_000), None);
+        a.on_vehicle_state(&state(8.1, Some(false), None));
+        let t = baro(&mut a, 8.1, 0.5, 510.0);
+        assert_eq!(a.in_air(t), None);
     }
 
     #[test]
@@ -342,6 +413,17 @@ mod tests {
             assert_eq!(a.in_air(t), None, "drift at {:.1} s", k as f64 * 0.02);
             a.on_rest();
         }
+    }
+
+    #[test]
+    fn an_air_start_is_flying_until_the_autopilot_says_down() {
+        let mut a = det();
+        a.on_air_start();
+        let t = baro(&mut a, 0.0, 5.0, 300.0);
+        assert_eq!(a.in_air(t), Some(InAir::Height), "no ground known");
+        a.on_vehicle_state(&state(5.0, Some(true), None));
+        a.on_vehicle_state(&state(6.0, Some(false), None));
+        assert_eq!(a.in_air(6_100_000), None);
     }
 
     #[test]

@@ -796,6 +796,8 @@ impl Estimator {
             yaw_deg = yaw.to_degrees(),
             "air start (no rest seen): initialized from GPS velocity and the magnetometer"
         );
+        // No rest seen: flying until something says it is down.
+        self.airborne.on_air_start();
     }
 
     /// A heading from the magnetometer, taken with zero bias, is wrong by the
