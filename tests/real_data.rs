@@ -211,3 +211,39 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
     println!("fusion seen: {seen}");
     assert_eq!(seen.fusion, mavnav::fusion::Fusion::Unknown, "{seen}");
 }
+
+#[test]
+fn rest_on_real_logs_only_where_they_stand_still() {
+    let Some(dir) = data_dir() else {
+        println!(
+            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
+        );
+        return;
+    };
+    let rest_s = |file: &Path, preset: &str| {
+        let cfg = Config::load(Some(Path::new(preset))).unwrap();
+        let rep = mavnav::replay::run_replay(file, &cfg, false, None, false).unwrap();
+        println!(
+            "{}: {}",
+            file.display(),
+            mavnav::replay::rest_line(&rep.counters)
+        );
+        rep.counters.rest_s()
+    };
+    // A bench log, no GPS and no baro: 2 s still, turned by hand, ≈ 62 s
+    // still. Without GPS the hand rotation is no take-off (an early version
+    // latched "in the air" at the air start and never rested again).
+    let bench = dir.join("real/px4_auavx21_bench_rotation/px4_auavx21_bench_rotation.tlog");
+    if bench.is_file() {
+        let r = rest_s(&bench, "px4");
+        assert!(r > 55.0, "bench rotation: rest {r:.1} s");
+    }
+    // The ArduCopter SITL flight: 42.8 s on the ground before the lift-off
+    // and 12 s after the landing (with vibration, the IMU's test never
+    // passes in flight).
+    let sitl = dir.join("sitl-ardupilot/sitl_ardupilot_flight.tlog");
+    if sitl.is_file() {
+        let r = rest_s(&sitl, "ardupilot");
+        assert!((45.0..=56.0).contains(&r), "SITL flight: rest {r:.1} s");
+    }
+}

@@ -19,7 +19,8 @@
 //!    height is the barometer's (pressure altitude smoothed over
 //!    [`BARO_SMOOTHING_S`]): it is relative by nature, where the fused height
 //!    follows the GPS height, whose error is metres over a flight (1.9 m
-//!    on the mock survey's landing). Without a baro, the estimate's.
+//!    on the mock survey's landing). Without a baro, the estimate's, while
+//!    its σ is below [`ESTIMATE_HEIGHT_MAX_STD_M`] (unaided, it says nothing).
 //!
 //!    The ground is taken at the first rest and then only follows the
 //!    height at rest at up to [`GROUND_FOLLOW_MPS`] (a baro's weather
@@ -27,8 +28,9 @@
 //!    ground up with it; it is taken anew at the first rest after the
 //!    autopilot says the vehicle is down (it may have landed elsewhere).
 //!
-//! An air start (no rest before the estimator started) sets the latch with
-//! no ground known: only the autopilot's word brings rest back.
+//! An air start (no rest before the estimator started, and a GPS velocity
+//! above `zupt.gps_speed_max_mps`) sets the latch with no ground known:
+//! only the autopilot's word brings rest back.
 //!
 //! Each answer names its evidence, so the summary can say what vetoed rest.
 //! What this cannot tell without the autopilot's word: a hover below
@@ -45,6 +47,8 @@ pub const STATE_FRESH_US: u64 = 3_000_000;
 pub const BARO_SMOOTHING_S: f64 = 0.5;
 /// A baro altitude older than this is not used, µs.
 const BARO_FRESH_US: u64 = 1_000_000;
+/// The estimate's height is used only while its σ is below this, m.
+pub const ESTIMATE_HEIGHT_MAX_STD_M: f64 = 0.25;
 /// The ground follows the height at rest by at most this, m/s: a baro
 /// drifts with the weather by ≈ 1 hPa/h ≈ 0.002 m/s; a climb is ≥ 0.1 m/s.
 pub const GROUND_FOLLOW_MPS: f64 = 0.02;
@@ -197,14 +201,16 @@ impl Airborne {
         self.baro.now = Some((smoothed, time_us));
     }
 
-    /// The estimate's height (up, m, in the estimator's local frame), once
-    /// per IMU sample before [`Airborne::in_air`].
-    pub fn on_estimate_height(&mut self, time_us: u64, up_m: f64) {
-        self.estimate.now = Some((up_m, time_us));
+    /// The estimate's height (up, m, in the estimator's local frame) and its
+    /// σ, once per IMU sample before [`Airborne::in_air`]. Without baro or
+    /// GPS the vertical channel is unaided and its height says nothing:
+    /// above [`ESTIMATE_HEIGHT_MAX_STD_M`] it is not used.
+    pub fn on_estimate_height(&mut self, time_us: u64, up_m: f64, std_m: f64) {
+        self.estimate.now = (std_m <= ESTIMATE_HEIGHT_MAX_STD_M).then_some((up_m, time_us));
     }
 
-    /// The estimator started in the air (no rest seen): flying, with no
-    /// ground known, until the autopilot says it is down.
+    /// The estimator started in the air (no rest seen, GPS says it moves):
+    /// flying, with no ground known, until the autopilot says it is down.
     pub fn on_air_start(&mut self) {
         self.took_off = true;
     }
@@ -378,10 +384,16 @@ mod tests {
         let t = baro(&mut a, 11.0, 3.0, 100.2);
         assert_eq!(a.in_air(t), None, "landed");
         // A stale baro: the estimate's height.
-        a.on_estimate_height(20_000_000, 0.0);
+        a.on_estimate_height(20_000_000, 0.0, 0.05);
         a.on_rest();
-        a.on_estimate_height(30_000_000, 5.0);
+        a.on_estimate_height(30_000_000, 5.0, 0.1);
         assert_eq!(a.in_air(30_000_000), Some(InAir::Height));
+        // An unaided height (σ 2 m) says nothing: back on the ground at 0 m
+        // is not seen, the latch holds; an aided one releases it.
+        a.on_estimate_height(31_000_000, 0.0, 2.0);
+        assert_eq!(a.in_air(31_000_000), Some(InAir::Height));
+        a.on_estimate_height(32_000_000, 0.0, 0.1);
+        assert_eq!(a.in_air(32_000_000), None);
     }
 
     #[test]

@@ -150,6 +150,8 @@ pub struct Estimator {
     ground_time_us: u64,
     /// It sank into the rotor-wash zone and has not left it (a landing).
     descended_to_ground: bool,
+    /// In the air, and on what evidence, as of the latest IMU sample.
+    in_air: Option<airborne::InAir>,
     /// Declination used at alignment (to correct yaw when the location becomes known).
     declination_used_rad: f64,
     /// Interval before the latest IMU sample, s.
@@ -215,6 +217,7 @@ impl Estimator {
             ground_down_m: None,
             ground_time_us: 0,
             descended_to_ground: false,
+            in_air: None,
             declination_used_rad: 0.0,
             yaw_floor_std_rad: 0.0,
             last_imu_dt_s: 0.0,
@@ -474,11 +477,13 @@ impl Estimator {
     /// no veto overrules it (counted, with the interval `dt` before it).
     fn rest_decision(&mut self, time_us: u64, dt: f64, stats: Option<&WindowStats>) -> bool {
         if self.mode != NavMode::Waiting {
+            let std_d = self.core.p[(POS + 2, POS + 2)].max(0.0).sqrt();
             self.airborne
-                .on_estimate_height(time_us, -self.core.x.pos_ned_m.z);
+                .on_estimate_height(time_us, -self.core.x.pos_ned_m.z, std_d);
         }
         // Asked on every sample: the take-off latch follows the height.
         let in_air = self.airborne.in_air(time_us);
+        self.in_air = in_air;
         let Some(st) = stats.filter(|st| self.rest.is_rest(st, self.core.gravity_mps2())) else {
             return false;
         };
@@ -796,8 +801,11 @@ impl Estimator {
             yaw_deg = yaw.to_degrees(),
             "air start (no rest seen): initialized from GPS velocity and the magnetometer"
         );
-        // No rest seen: flying until something says it is down.
-        self.airborne.on_air_start();
+        // No rest seen and GPS says it moves: flying until something says
+        // it is down. (Without GPS it may be a bench log picked up by hand.)
+        if speed > self.opts.zupt.gps_speed_max_mps {
+            self.airborne.on_air_start();
+        }
     }
 
     /// A heading from the magnetometer, taken with zero bias, is wrong by the
@@ -974,11 +982,12 @@ impl Estimator {
         // the vehicle last rested on, shortly after that rest (a take-off)
         // or after descending into it (a landing: rest comes back only once
         // the autopilot's land detector has confirmed the touchdown).
+        // Descending counts only when the vehicle is known to fly.
         let height_m = self.ground_down_m.map(|g| g - self.core.x.pos_ned_m.z);
         let in_zone = height_m.is_some_and(|h| h < self.opts.baro.ground_effect_height_m);
         if !in_zone {
             self.descended_to_ground = false;
-        } else if self.core.x.vel_ned_mps.z > LANDING_DESCENT_MPS {
+        } else if self.in_air.is_some() && self.core.x.vel_ned_mps.z > LANDING_DESCENT_MPS {
             self.descended_to_ground = true;
         }
         let near_ground = in_zone

@@ -1,0 +1,331 @@
+#!/usr/bin/env python3
+"""Fly the real ArduCopter firmware (SITL) on mavnav's estimate, closed loop.
+
+A benchmark, not a CI test: it needs an ArduCopter SITL build
+(../shared/ardupilot-sitl/ says how, ~15 min on 2 cores) and pymavlink
+(the build's venv has it). It starts `arducopter` (quad, real time), then
+`mavnav run` on SITL's second serial port (TCP 5762), and flies from the
+first (TCP 5760): GUIDED take-off to 10 m, a 30 s hold, a 20 m square at
+3 m/s, a 30 s hold, LAND. The stream on 5760 carries the simulator's truth
+(SIM_STATE, which only this script reads), EKF3's estimate
+(LOCAL_POSITION_NED) and mavnav's ODOMETRY (ArduPilot forwards it), so one
+recording scores all three. Writes OUT/flight.json (and OUT/flight.tlog,
+mavnav.log, arducopter's logs).
+
+    python3 harness/ardupilot.py --arducopter PATH/build/sitl/bin/arducopter \
+        --mavnav target/release/mavnav --source mavnav --out /tmp/flight
+
+--source mavnav: EKF3 takes horizontal position and velocity (and vertical
+velocity) from mavnav's ODOMETRY (VISO_TYPE 1, EK3_SRC1_POSXY/VELXY/VELZ 6);
+--source gps: the baseline, mavnav running but not fused (VISO_TYPE 0).
+--sensors realistic adds vibration, IMU noise, GPS noise and lag, wind.
+
+Scores (metres, RMS / max), with the EKF frame tied to the truth over the
+ground time before take-off (a translation: both are NED):
+  vehicle_vs_setpoint_holds  truth vs the commanded position in the holds
+  ekf_vs_truth               EKF3's position vs truth, airborne
+  odometry_vs_truth          mavnav's ODOMETRY vs truth, airborne (its own origin, tied the same way)
+and what mavnav said: STATUSTEXTs, its ODOMETRY reset_counter changes, and
+its end-of-run summary (rest seconds, GPS resets) from mavnav.log.
+"""
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from pymavlink import mavutil
+
+EARTH_R = 6378137.0
+
+PARAMS = {
+    "common": {
+        "SERIAL1_PROTOCOL": 2,
+        "SERIAL1_BAUD": 921,
+        "ARMING_CHECK": 0,
+        "WPNAV_SPEED": 300,
+        "DISARM_DELAY": 5,
+    },
+    "mavnav": {
+        "VISO_TYPE": 1,
+        "VISO_DELAY_MS": 30,
+        "EK3_SRC1_POSXY": 6,
+        "EK3_SRC1_VELXY": 6,
+        "EK3_SRC1_VELZ": 6,
+        "EK3_SRC1_POSZ": 1,
+        "EK3_SRC1_YAW": 1,
+    },
+    "gps": {
+        "VISO_TYPE": 0,
+        "EK3_SRC1_POSXY": 3,
+        "EK3_SRC1_VELXY": 3,
+        "EK3_SRC1_VELZ": 3,
+        "EK3_SRC1_POSZ": 1,
+        "EK3_SRC1_YAW": 1,
+    },
+    # The set of the recorded flight in ../shared/data/sitl-ardupilot.
+    "realistic": {
+        "SIM_VIB_MOT_MAX": 150,
+        "SIM_ACC1_RND": 0.5,
+        "SIM_GYR1_RND": 0.05,
+        "SIM_GPS1_NOISE": 0.5,
+        "SIM_GPS1_LAG_MS": 100,
+        "SIM_WIND_SPD": 3,
+        "SIM_WIND_DIR": 240,
+        "SIM_WIND_TURB": 1,
+    },
+}
+
+
+def ned_of(lat_deg, lon_deg, alt_m, origin):
+    lat0, lon0, alt0 = origin
+    n = math.radians(lat_deg - lat0) * EARTH_R
+    e = math.radians(lon_deg - lon0) * EARTH_R * math.cos(math.radians(lat0))
+    return (n, e, -(alt_m - alt0))
+
+
+def rms(v):
+    return math.sqrt(sum(x * x for x in v) / len(v)) if v else float("nan")
+
+
+class Flight:
+    def __init__(self, conn, log):
+        self.m = conn
+        self.log = log
+        self.truth = []  # (t_wall, n, e, d)
+        self.ekf = []  # (t_wall, n, e, d)
+        self.odom = []  # (t_wall, x, y, z, reset_counter)
+        self.statustext = []
+        self.setpoint = None  # (n, e, d) in the EKF frame while holding
+        self.holds = []  # (t_start, t_end, (n, e, d))
+        self.truth_origin = None
+        self.airborne = None  # (t_takeoff, t_land)
+
+    def pump(self, seconds, until=None):
+        end = time.time() + seconds
+        while time.time() < end:
+            msg = self.m.recv_match(blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            self.log.write(msg.get_msgbuf())
+            now = time.time()
+            t = msg.get_type()
+            if t == "SIM_STATE":
+                lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+                if self.truth_origin is None:
+                    self.truth_origin = (lat, lon, msg.alt)
+                self.truth.append((now,) + ned_of(lat, lon, msg.alt, self.truth_origin))
+            elif t == "LOCAL_POSITION_NED":
+                self.ekf.append((now, msg.x, msg.y, msg.z))
+            elif t == "ODOMETRY" and msg.get_srcComponent() == 197:
+                self.odom.append((now, msg.x, msg.y, msg.z, msg.reset_counter))
+            elif t == "STATUSTEXT":
+                self.statustext.append((now, msg.text))
+                print(f"  STATUSTEXT {msg.get_srcComponent()}: {msg.text}", flush=True)
+            if until is not None and until(msg):
+                return msg
+        return None
+
+    def command(self, cmd, *params):
+        p = list(params) + [0] * (7 - len(params))
+        self.m.mav.command_long_send(1, 1, cmd, 0, *p)
+
+    def ekf_pos(self):
+        return self.ekf[-1][1:] if self.ekf else None
+
+    def goto(self, n, e, d):
+        self.m.mav.set_position_target_local_ned_send(
+            0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, 0b110111111000, n, e, d, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+
+    def fly_to(self, n, e, d, tol=0.5, timeout=60):
+        start = time.time()
+        while time.time() - start < timeout:
+            self.goto(n, e, d)
+            self.pump(0.5)
+            p = self.ekf_pos()
+            if p and math.dist(p, (n, e, d)) < tol:
+                return True
+        return False
+
+    def hold(self, n, e, d, seconds):
+        t0 = time.time()
+        while time.time() - t0 < seconds:
+            self.goto(n, e, d)
+            self.pump(0.5)
+        self.holds.append((t0, time.time(), (n, e, d)))
+
+
+def nearest(series, t):
+    # series sorted by time; binary search
+    lo, hi = 0, len(series) - 1
+    if hi < 0:
+        return None
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if series[mid][0] < t:
+            lo = mid + 1
+        else:
+            hi = mid
+    best = series[lo]
+    if lo > 0 and abs(series[lo - 1][0] - t) < abs(best[0] - t):
+        best = series[lo - 1]
+    return best if abs(best[0] - t) < 0.1 else None
+
+
+def offset_on_ground(series, truth, t_end):
+    """Mean of (series − truth) over the 5 s before t_end (on the ground)."""
+    d = [[], [], []]
+    for s in series:
+        if t_end - 5.0 <= s[0] <= t_end:
+            tr = nearest(truth, s[0])
+            if tr:
+                for k in range(3):
+                    d[k].append(s[1 + k] - tr[1 + k])
+    return [sum(x) / len(x) if x else 0.0 for x in d]
+
+
+def horizontal_errors(series, truth, off, t0, t1):
+    errs = []
+    for s in series:
+        if t0 <= s[0] <= t1:
+            tr = nearest(truth, s[0])
+            if tr:
+                errs.append(math.hypot(s[1] - off[0] - tr[1], s[2] - off[1] - tr[2]))
+    return errs
+
+
+def score(f):
+    t_up, t_down = f.airborne
+    off_ekf = offset_on_ground(f.ekf, f.truth, t_up)
+    off_odom = offset_on_ground(f.odom, f.truth, t_up)
+    hold_errs = []
+    per_hold = []
+    for a, b, (n, e, d) in f.holds:
+        errs = []
+        for tr in f.truth:
+            if a + 5.0 <= tr[0] <= b:  # settled
+                errs.append(math.hypot(tr[1] + off_ekf[0] - n, tr[2] + off_ekf[1] - e))
+        hold_errs += errs
+        per_hold.append({"rms_m": rms(errs), "max_m": max(errs) if errs else None})
+    ekf = horizontal_errors(f.ekf, f.truth, off_ekf, t_up, t_down)
+    odom = horizontal_errors(f.odom, f.truth, off_odom, t_up, t_down)
+    resets = sorted({o[4] for o in f.odom})
+    return {
+        "vehicle_vs_setpoint_holds": {"rms_m": rms(hold_errs), "max_m": max(hold_errs) if hold_errs else None, "per_hold": per_hold},
+        "ekf_vs_truth": {"rms_m": rms(ekf), "max_m": max(ekf) if ekf else None, "n": len(ekf)},
+        "odometry_vs_truth": {"rms_m": rms(odom), "max_m": max(odom) if odom else None, "n": len(odom)},
+        "odometry_reset_counters": resets,
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--arducopter", required=True)
+    ap.add_argument("--mavnav", default="target/release/mavnav")
+    ap.add_argument("--config", default="ardupilot", help="mavnav --config")
+    ap.add_argument("--source", choices=["mavnav", "gps"], default="mavnav")
+    ap.add_argument("--sensors", choices=["default", "realistic"], default="default")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--hold-s", type=float, default=30.0)
+    ap.add_argument("--square-m", type=float, default=20.0)
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    ardupilot_root = os.path.abspath(os.path.join(os.path.dirname(a.arducopter), "../../.."))
+    parm = os.path.join(a.out, "harness.parm")
+    params = dict(PARAMS["common"], **PARAMS[a.source])
+    if a.sensors == "realistic":
+        params.update(PARAMS["realistic"])
+    with open(parm, "w") as p:
+        for k, v in params.items():
+            p.write(f"{k} {v}\n")
+    defaults = os.path.join(ardupilot_root, "Tools/autotest/default_params/copter.parm") + "," + parm
+    sitl = subprocess.Popen(
+        [os.path.abspath(a.arducopter), "--model", "quad", "--speedup", "1", "-w", "-I0", "--defaults", defaults],
+        cwd=a.out, stdout=open(os.path.join(a.out, "arducopter.log"), "w"), stderr=subprocess.STDOUT,
+    )
+    mavnav = None
+    try:
+        conn = mavutil.mavlink_connection("tcp:127.0.0.1:5760", source_system=255, retries=60)
+        conn.wait_heartbeat(timeout=60)
+        mavnav = subprocess.Popen(
+            [os.path.abspath(a.mavnav), "run", "--connect", "tcpout:127.0.0.1:5762", "--config", a.config],
+            stdout=open(os.path.join(a.out, "mavnav.log"), "w"), stderr=subprocess.STDOUT,
+        )
+        log = open(os.path.join(a.out, "flight.tlog"), "wb")
+        f = Flight(conn, log)
+        for msg_id, hz in [(108, 50), (32, 20), (245, 2), (193, 5)]:
+            f.command(mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
+        print("waiting for EKF3 to have a position", flush=True)
+        t0 = time.time()
+        while time.time() - t0 < 120:
+            msg = f.pump(1.0, until=lambda m: m.get_type() == "EKF_STATUS_REPORT" and (m.flags & 0x10) and (m.flags & 0x08))
+            if msg is not None and time.time() - t0 > 30:
+                break
+        f.pump(10.0)  # ground time for the frame tie
+        conn.set_mode("GUIDED")
+        f.pump(1.0)
+        f.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)
+        f.pump(2.0)
+        t_up = time.time()
+        f.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10)
+        f.pump(1.0)
+        # Climb: wait for the EKF to say 9.5 m.
+        start = time.time()
+        while time.time() - start < 40:
+            f.pump(0.5)
+            p = f.ekf_pos()
+            if p and p[2] < -9.5:
+                break
+        home = f.ekf_pos()
+        n0, e0 = (home[0], home[1]) if home else (0.0, 0.0)
+        d0 = -10.0
+        print("hold 1", flush=True)
+        f.hold(n0, e0, d0, a.hold_s)
+        s = a.square_m
+        for dn, de in [(s, 0), (s, s), (0, s), (0, 0)]:
+            f.fly_to(n0 + dn, e0 + de, d0)
+        print("hold 2", flush=True)
+        f.hold(n0, e0, d0, a.hold_s)
+        conn.set_mode("LAND")
+        start = time.time()
+        t_down = None
+        while time.time() - start < 60:
+            f.pump(0.5)
+            if not conn.motors_armed():
+                t_down = time.time()
+                break
+        f.airborne = (t_up + 3.0, (t_down or time.time()) - 6.0)
+        f.pump(3.0)
+        log.close()
+        result = {
+            "source": a.source,
+            "sensors": a.sensors,
+            "params": params,
+            "scores": score(f),
+            "statustext": [t for _, t in f.statustext],
+        }
+    finally:
+        if mavnav is not None:
+            mavnav.send_signal(signal.SIGINT)
+            try:
+                mavnav.wait(10)
+            except subprocess.TimeoutExpired:
+                mavnav.kill()
+        sitl.terminate()
+        sitl.wait(10)
+    with open(os.path.join(a.out, "mavnav.log")) as ml:
+        result["mavnav_log_tail"] = [l.rstrip() for l in ml.readlines()[-60:]]
+        ml.seek(0)
+        result["mavnav_warnings"] = [l.rstrip() for l in ml if "WARN" in l][:40]
+    with open(os.path.join(a.out, "flight.json"), "w") as out:
+        json.dump(result, out, indent=1)
+    print(json.dumps(result["scores"], indent=1))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
