@@ -34,6 +34,7 @@ import json
 import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -67,16 +68,21 @@ PARAMS = {
         "EK3_SRC1_POSZ": 1,
         "EK3_SRC1_YAW": 1,
     },
-    # The set of the recorded flight in ../shared/data/sitl-ardupilot.
+    # The set of the recorded flight in ../shared/data/sitl-ardupilot
+    # (its summary.json, parameters_set).
     "realistic": {
-        "SIM_VIB_MOT_MAX": 150,
-        "SIM_ACC1_RND": 0.5,
-        "SIM_GYR1_RND": 0.05,
-        "SIM_GPS1_NOISE": 0.5,
-        "SIM_GPS1_LAG_MS": 100,
-        "SIM_WIND_SPD": 3,
-        "SIM_WIND_DIR": 240,
-        "SIM_WIND_TURB": 1,
+        "SIM_VIB_MOT_MAX": 250, "SIM_ACC1_RND": 0.6, "SIM_ACC2_RND": 0.6,
+        "SIM_GYR1_RND": 7, "SIM_GYR2_RND": 7,
+        "SIM_ACC1_BIAS_X": 0.08, "SIM_ACC1_BIAS_Y": -0.06, "SIM_ACC1_BIAS_Z": 0.1,
+        "SIM_ACC2_BIAS_X": -0.05, "SIM_ACC2_BIAS_Y": 0.07, "SIM_ACC2_BIAS_Z": -0.08,
+        "SIM_GYR1_BIAS_X": 0.0052, "SIM_GYR1_BIAS_Y": -0.0044, "SIM_GYR1_BIAS_Z": 0.0035,
+        "SIM_GYR2_BIAS_X": -0.0035, "SIM_GYR2_BIAS_Y": 0.0052, "SIM_GYR2_BIAS_Z": -0.0026,
+        "SIM_DRIFT_SPEED": 0.05, "SIM_DRIFT_TIME": 5, "INS_GYR_CAL": 0,
+        "SIM_BARO_RND": 0.35, "SIM_BARO_DRIFT": 0.002, "SIM_BAR2_RND": 0.35, "SIM_BAR2_DRIFT": -0.001,
+        "SIM_GPS1_HZ": 5, "SIM_GPS1_LAG_MS": 100, "SIM_GPS1_ACC": 0.8, "SIM_GPS1_NOISE": 0.5,
+        "SIM_GPS1_VERR_X": 0.2, "SIM_GPS1_VERR_Y": 0.2, "SIM_GPS1_VERR_Z": 0.3,
+        "SIM_MAG_RND": 3, "COMPASS_OFS_X": 15, "COMPASS_OFS_Y": -10, "COMPASS_OFS_Z": 10,
+        "SIM_WIND_SPD": 3, "SIM_WIND_DIR": 240, "SIM_WIND_TURB": 1, "SIM_INS_THR_MIN": 0.2,
     },
 }
 
@@ -111,8 +117,9 @@ class Flight:
             msg = self.m.recv_match(blocking=True, timeout=0.2)
             if msg is None:
                 continue
-            self.log.write(msg.get_msgbuf())
             now = time.time()
+            # tlog: [u64 big-endian UNIX µs][frame]
+            self.log.write(struct.pack(">Q", int(now * 1e6)) + msg.get_msgbuf())
             t = msg.get_type()
             if t == "SIM_STATE":
                 lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
