@@ -105,11 +105,6 @@ impl Pipeline {
         );
     }
 
-    /// One frame from a live [`Link`](crate::link::Link).
-    pub fn push_received(&mut self, r: &crate::link::Received, on_event: &mut impl FnMut(&Event)) {
-        self.push_frame(Some(r.arrival_unix_us), &r.frame, on_event);
-    }
-
     /// One record of a file (its timestamp is the arrival time; its offset
     /// goes into log lines).
     pub fn push_record(&mut self, rec: &Record, on_event: &mut impl FnMut(&Event)) {
