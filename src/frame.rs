@@ -35,6 +35,16 @@ const CRC_LEN: usize = 2;
 const SIGNATURE_LEN: usize = 13;
 /// The longest frame on the wire (signed MAVLink 2, 255-byte payload).
 pub const MAX_FRAME_LEN: usize = V2_HEADER + 255 + CRC_LEN + SIGNATURE_LEN;
+
+/// Messages outside the common dialect that mavnav reads from the raw
+/// bytes with a parser of its own (the deframer only counts them).
+fn read_raw_elsewhere(msgid: u32) -> Option<&'static str> {
+    match msgid {
+        193 => Some("ArduPilot's EKF_STATUS_REPORT, ardupilotmega dialect"),
+        _ => None,
+    }
+}
+
 /// Garbage runs logged at `warn` before further runs go to `debug` (the
 /// counters keep counting; the summary reports them all).
 const GARBAGE_RUNS_LOGGED: u64 = 20;
@@ -364,11 +374,18 @@ impl Deframer {
                     self.end_run();
                     let n = self.stats.unknown_ids.entry(msgid).or_insert(0);
                     if *n == 0 {
-                        tracing::info!(
-                            "{}: message id {msgid} is not in the common dialect (first at byte offset {}); counted and skipped",
-                            self.source,
-                            self.base_offset + pos as u64
-                        );
+                        match read_raw_elsewhere(msgid) {
+                            Some(what) => tracing::info!(
+                                "{}: message id {msgid} ({what}) is not in the common dialect (first at byte offset {}); counted here and read by its own parser",
+                                self.source,
+                                self.base_offset + pos as u64
+                            ),
+                            None => tracing::info!(
+                                "{}: message id {msgid} is not in the common dialect (first at byte offset {}); counted and skipped",
+                                self.source,
+                                self.base_offset + pos as u64
+                            ),
+                        }
                     }
                     *n += 1;
                     pos += p + len;

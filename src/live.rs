@@ -112,6 +112,9 @@ pub struct LiveReport {
     pub aid: [crate::estimator::update::AidStatus; 8],
     pub gps_resets: u64,
     pub baro_resets: u64,
+    /// Steps of the estimate's reset_counter so far (every jump ODOMETRY
+    /// reports: resets, GPS and baro-height resets, origin set or moved).
+    pub jumps: u64,
     /// IMU time treated as rest so far, µs, and at the end the summary's
     /// rest line (what vetoed it).
     pub rest_us: u64,
@@ -181,7 +184,7 @@ impl LiveReport {
         };
         format!(
             // Most important first: a narrow terminal cuts the end.
-            "{:<14} | fusion seen: {:<7} | sent {:>6} | latency p50 {} ms p99 {} ms | imu {:>7} ({:.0} Hz) gps {:>5} | acks {}/{} | resets {} | rest {:.1} s",
+            "{:<14} | fusion seen: {:<7} | sent {:>6} | latency p50 {} ms p99 {} ms | imu {:>7} ({:.0} Hz) gps {:>5} | acks {}/{} | resets {} jumps {} | rest {:.1} s",
             self.mode.map(|m| m.name()).unwrap_or("no data"),
             self.fusion.fusion.name(),
             self.sent,
@@ -193,6 +196,7 @@ impl LiveReport {
             self.acks_accepted,
             self.stream_requests,
             self.resets,
+            self.jumps,
             self.rest_us as f64 * 1e-6
         )
     }
@@ -519,6 +523,7 @@ pub async fn run_live(
                 }
                 report.resets = est.counters.resets;
                 report.rest_us = est.counters.rest_us;
+                report.jumps = est.counters.jumps;
                 let mode = est.mode();
                 if o.statustext && last_mode != Some(mode) {
                     let quiet = last_statustext.is_some_and(|t| t.elapsed() < Duration::from_secs(2));
@@ -591,8 +596,8 @@ impl std::fmt::Display for LiveReport {
         )?;
         writeln!(
             f,
-            "  autopilot reboots {}; estimator resets {}; GPS resets {}; baro resets {}",
-            self.reboots, self.resets, self.gps_resets, self.baro_resets
+            "  autopilot reboots {}; estimator resets {}; GPS resets {}; baro resets {}; jumps of the estimate (reset_counter steps) {}",
+            self.reboots, self.resets, self.gps_resets, self.baro_resets, self.jumps
         )?;
         writeln!(f, "  rest: {}", self.rest)?;
         writeln!(f, "  fusion seen: {}", self.fusion)

@@ -255,8 +255,8 @@ impl fmt::Display for ReplayReport {
         }
         writeln!(
             f,
-            "  resets              {} (autopilot reboots seen: {})",
-            self.resets, self.reboots
+            "  resets              {} (autopilot reboots seen: {}); jumps of the estimate (reset_counter steps: resets, GPS and baro-height resets, origin set or moved) {}",
+            self.resets, self.reboots, self.counters.jumps
         )?;
         writeln!(
             f,

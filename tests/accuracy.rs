@@ -176,6 +176,9 @@ fn every_scripted_fault_gets_the_expected_response() {
     // Reboot detected, estimator reset once, and it came back.
     assert_eq!(rep.reboots, 1);
     assert_eq!(rep.resets, 1);
+    // Every jump an ODOMETRY consumer sees is counted: the origin set at the
+    // first fix, the reset, the origin set again after it.
+    assert_eq!(rep.counters.jumps, 3);
     // The GPS jump is rejected by the gate, not fused.
     assert!(aid("gps_pos").rejected >= 10, "{:?}", aid("gps_pos"));
     // Baro spikes are gated out.

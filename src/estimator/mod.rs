@@ -83,6 +83,10 @@ pub struct EstimatorCounters {
     pub imu_gaps: u64,
     pub nonfinite_inputs: u64,
     pub resets: u64,
+    /// Steps of `reset_counter`: every reset or jump of the estimate an
+    /// ODOMETRY consumer sees (full resets, GPS and baro-height resets, the
+    /// origin set or moved).
+    pub jumps: u64,
     pub estimates: u64,
     /// Local-origin moves on long flights (`filter.reanchor_distance_m`).
     pub reanchors: u64,
@@ -349,6 +353,7 @@ impl Estimator {
 
     fn bump_reset_counter(&mut self) {
         self.reset_counter = self.reset_counter.wrapping_add(1);
+        self.counters.jumps += 1;
     }
 
     /// Process one time-ordered sample; returns an estimate on IMU samples
