@@ -14,6 +14,17 @@ pub fn data_dir() -> Option<PathBuf> {
     dir.is_dir().then_some(dir)
 }
 
+/// [`data_dir`], or `None` after saying that the test skips and why.
+pub fn data_dir_or_skip() -> Option<PathBuf> {
+    let dir = data_dir();
+    if dir.is_none() {
+        println!(
+            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
+        );
+    }
+    dir
+}
+
 pub fn header(sysid: u8, seq: u8) -> MavHeader {
     MavHeader {
         system_id: sysid as u32,

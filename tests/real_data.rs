@@ -11,7 +11,7 @@ use mavnav::config::Config;
 use mavnav::pipeline::{Event, replay_file};
 use mavnav::sample::SensorKind;
 
-use crate::common::data_dir;
+use crate::common::data_dir_or_skip;
 
 fn tlogs_in(dir: &Path, out: &mut Vec<PathBuf>) {
     let Ok(rd) = std::fs::read_dir(dir) else {
@@ -30,10 +30,7 @@ fn tlogs_in(dir: &Path, out: &mut Vec<PathBuf>) {
 
 #[test]
 fn every_shared_tlog_replays_without_error() {
-    let Some(dir) = data_dir() else {
-        println!(
-            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
-        );
+    let Some(dir) = data_dir_or_skip() else {
         return;
     };
     let mut files = Vec::new();
@@ -144,10 +141,7 @@ fn check_against_pymavlink_counts(tlog: &Path, summary: &mavnav::pipeline::Summa
 
 #[test]
 fn decoding_a_real_tlog_twice_gives_identical_bytes() {
-    let Some(dir) = data_dir() else {
-        println!(
-            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
-        );
+    let Some(dir) = data_dir_or_skip() else {
         return;
     };
     let tlog = dir.join("real/px4_cubeorange_takeoff_land/px4_cubeorange_takeoff_land.tlog");
@@ -173,10 +167,7 @@ fn decoding_a_real_tlog_twice_gives_identical_bytes() {
 /// the fusion answer must not be "yes".
 #[test]
 fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
-    let Some(dir) = data_dir() else {
-        println!(
-            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
-        );
+    let Some(dir) = data_dir_or_skip() else {
         return;
     };
     let path = dir.join("sitl-ardupilot/sitl_ardupilot_flight.tlog");
@@ -214,10 +205,7 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
 
 #[test]
 fn rest_on_real_logs_only_where_they_stand_still() {
-    let Some(dir) = data_dir() else {
-        println!(
-            "SKIPPED: shared data folder not found (set MAVNAV_DATA_DIR or put it at ../shared/data)"
-        );
+    let Some(dir) = data_dir_or_skip() else {
         return;
     };
     let rest_s = |file: &Path, preset: &str| {
