@@ -20,7 +20,7 @@
 //!    [`BARO_SMOOTHING_S`]): it is relative by nature, where the fused height
 //!    follows the GPS height, whose error is metres over a flight (1.9 m
 //!    on the mock survey's landing). Without a baro, the estimate's, while
-//!    its σ is below [`ESTIMATE_HEIGHT_MAX_STD_M`] (unaided, it says nothing).
+//!    its σ is below `zupt.takeoff_height_m` (unaided, it says nothing).
 //!
 //!    The ground is taken at the first rest and then only follows the
 //!    height at rest at up to [`GROUND_FOLLOW_MPS`] (a baro's weather
@@ -47,8 +47,6 @@ pub const STATE_FRESH_US: u64 = 3_000_000;
 pub const BARO_SMOOTHING_S: f64 = 0.5;
 /// A baro altitude older than this is not used, µs.
 const BARO_FRESH_US: u64 = 1_000_000;
-/// The estimate's height is used only while its σ is below this, m.
-pub const ESTIMATE_HEIGHT_MAX_STD_M: f64 = 0.25;
 /// The ground follows the height at rest by at most this, m/s: a baro
 /// drifts with the weather by ≈ 1 hPa/h ≈ 0.002 m/s; a climb is ≥ 0.1 m/s.
 pub const GROUND_FOLLOW_MPS: f64 = 0.02;
@@ -203,10 +201,10 @@ impl Airborne {
 
     /// The estimate's height (up, m, in the estimator's local frame) and its
     /// σ, once per IMU sample before [`Airborne::in_air`]. Without baro or
-    /// GPS the vertical channel is unaided and its height says nothing:
-    /// above [`ESTIMATE_HEIGHT_MAX_STD_M`] it is not used.
+    /// GPS the vertical channel is unaided and its height says nothing: with
+    /// a σ above `zupt.takeoff_height_m` it is not used.
     pub fn on_estimate_height(&mut self, time_us: u64, up_m: f64, std_m: f64) {
-        self.estimate.now = (std_m <= ESTIMATE_HEIGHT_MAX_STD_M).then_some((up_m, time_us));
+        self.estimate.now = (std_m <= self.takeoff_height_m).then_some((up_m, time_us));
     }
 
     /// The estimator started in the air (no rest seen, GPS says it moves):
