@@ -12,8 +12,9 @@ use mavnav::estimator::aid::gps::{gps_position_measurement, gps_velocity_measure
 use mavnav::estimator::aid::gps_speed::gps_speed_3d_measurement;
 use mavnav::estimator::aid::mag::{mag_3d_measurement, mag_heading_measurement};
 use mavnav::estimator::aid::tilt::tilt_measurement;
-use mavnav::estimator::aid::zero_velocity::{zero_rate_measurement, zero_velocity_measurement};
-use mavnav::estimator::core::Core;
+use mavnav::estimator::aid::zero_rate::zero_rate_measurement;
+use mavnav::estimator::aid::zero_velocity::zero_velocity_measurement;
+use mavnav::estimator::filter::Filter;
 use mavnav::estimator::predict::{CovAccumulator, Discretization, propagate_covariance};
 use mavnav::estimator::state::{Cov, N, StateMask};
 use mavnav::estimator::update::{AidStatus, Gate, Measurement, Outcome, fuse};
@@ -246,7 +247,7 @@ fn prediction_step_200hz(b: Bencher) {
     let o = Config::embedded_default().estimator_options();
     let noise = process_noise(&o);
     let make = || {
-        let mut c = Core::new(
+        let mut c = Filter::new(
             noise,
             Discretization::FirstOrder,
             o.filter.covariance_period_ms * 1e-3,
@@ -255,7 +256,8 @@ fn prediction_step_200hz(b: Bencher) {
             0.83,
             488.0,
         );
-        c.p = covariance();
+        let x = *c.x();
+        c.initialize(x, covariance(), 0);
         c
     };
     let gyro = Vector3::new(0.01, -0.02, 0.3);

@@ -8,8 +8,6 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::aid::wrap_pi;
-
 /// Semi-major axis, m.
 pub const WGS84_A: f64 = 6_378_137.0;
 /// Flattening.
@@ -216,6 +214,17 @@ impl LocalFrame {
             alt_m: alt,
         }
     }
+}
+
+/// Wrap an angle to (−π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    let mut a = a % std::f64::consts::TAU;
+    if a > std::f64::consts::PI {
+        a -= std::f64::consts::TAU;
+    } else if a <= -std::f64::consts::PI {
+        a += std::f64::consts::TAU;
+    }
+    a
 }
 
 #[cfg(test)]

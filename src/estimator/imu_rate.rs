@@ -31,6 +31,23 @@ impl Default for ImuRate {
 }
 
 impl ImuRate {
+    /// Count an integrated interval; warn once (`warned`) when the stream
+    /// proves too slow for a strapdown integration (judged once per 64
+    /// intervals).
+    pub fn push_and_warn_if_slow(&mut self, dt_s: f64, warned: &mut bool) {
+        self.push(dt_s);
+        if !*warned && self.ring_completed() && self.too_slow() {
+            *warned = true;
+            tracing::warn!(
+                "IMU samples arrive at {:.1} Hz (median interval), below {MIN_IMU_RATE_HZ} Hz: the \
+                 motion between samples is not integrated, so attitude and velocity will be poor \
+                 and their σ optimistic; stream the IMU at ≥ 50 Hz (PX4: HIGHRES_IMU, ArduPilot: \
+                 SRn_RAW_SENS or `output.request_streams`)",
+                self.median_rate_hz().unwrap_or(0.0)
+            );
+        }
+    }
+
     /// One integrated interval, s (no allocation, no sort: this runs per sample).
     pub fn push(&mut self, dt_s: f64) {
         self.ring[self.intervals as usize & (RING - 1)] = dt_s;

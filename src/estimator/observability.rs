@@ -18,11 +18,12 @@ use super::aid::baro::baro_measurement;
 use super::aid::gps::{gps_position_measurement, gps_velocity_measurement};
 use super::aid::mag::{mag_3d_measurement, mag_heading_measurement};
 use super::aid::tilt::tilt_measurement;
-use super::aid::zero_velocity::{zero_rate_measurement, zero_velocity_measurement};
+use super::aid::zero_rate::zero_rate_measurement;
+use super::aid::zero_velocity::zero_velocity_measurement;
+use super::init::{StartStd, initial_std};
 use super::options::EstimatorOptions;
 use super::predict::{CovAccumulator, core_a};
 use super::state::{BA, BBARO, CORE, GPS_ERR, MAG_B, MAG_N, N, Nominal, STATE_NAMES};
-use super::{StartStd, initial_std};
 
 /// Result of one analysis.
 #[derive(Debug, Clone, PartialEq)]

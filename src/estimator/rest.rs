@@ -6,6 +6,10 @@
 use nalgebra::Vector3;
 
 use super::airborne::InAir;
+use super::filter::Filter;
+use super::options::EstimatorOptions;
+use super::state::VEL;
+use crate::sample::GpsSample;
 
 /// Why a window the IMU's test found quiet was not taken as rest.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -216,6 +220,97 @@ impl RestDetector {
             && s.accel_std < self.th.accel_std_max_mps2
             && (s.mean_accel.norm() - gravity_mps2).abs() < self.th.accel_norm_tolerance_mps2
     }
+}
+
+/// What the rest vetoes read besides the window.
+#[derive(Debug, Clone, Copy)]
+pub struct VetoInputs<'a> {
+    pub filter: &'a Filter,
+    /// Initialized: the estimate can sharpen the test.
+    pub aligned: bool,
+    /// In the air, and on what evidence (`estimator::airborne`).
+    pub in_air: Option<InAir>,
+    pub last_gps: Option<&'a GpsSample>,
+    pub opts: &'a EstimatorOptions,
+}
+
+/// Why a window the IMU's test found quiet is not rest, if it is not: the
+/// vehicle flies, a recent fix is fast, or the estimate says it moves.
+pub fn veto(st: &WindowStats, time_us: u64, v: &VetoInputs) -> Option<RestVeto> {
+    v.in_air.map(RestVeto::InAir).or_else(|| {
+        if gps_says_moving(v.last_gps, time_us, v.opts) {
+            Some(RestVeto::GpsSpeed)
+        } else if v.aligned && attitude_says_moving(v.filter, st, v.opts) {
+            Some(RestVeto::EstimatedMotion)
+        } else {
+            None
+        }
+    })
+}
+
+/// A recent (≤ 1 s) 3-D fix with a valid velocity faster than
+/// `zupt.gps_speed_max_mps` vetoes the IMU's rest detector.
+fn gps_says_moving(last_gps: Option<&GpsSample>, time_us: u64, o: &EstimatorOptions) -> bool {
+    let Some(g) = last_gps else {
+        return false;
+    };
+    o.gps.enabled
+        && g.vel_valid
+        && g.fix_type >= 3
+        && time_us.saturating_sub(g.time_us) < 1_000_000
+        && g.vel_n_mps.hypot(g.vel_e_mps) > o.zupt.gps_speed_max_mps
+}
+
+/// Once aligned, the estimate sharpens the IMU's rest test: the window's
+/// bias-corrected rate must be below `zupt.rate_max_aligned_radps`, and its
+/// bias-corrected specific force, rotated to NED, must have a horizontal
+/// part below `zupt.horizontal_accel_max_mps2` (and its vertical part
+/// within that of gravity), and its vertical speed must not be clearly
+/// (3σ) above `zupt.gps_speed_max_mps`. The raw test must allow
+/// for the whole turn-on gyro bias (1 °/s) and only sees |f|, so a slow
+/// pitch-up or a 2 m/s² take-off roll would otherwise pass as rest, and
+/// the zero-rate update would corrupt the gyro bias with the rotation.
+fn attitude_says_moving(filter: &Filter, st: &WindowStats, o: &EstimatorOptions) -> bool {
+    let z = &o.zupt;
+    let x = filter.x();
+    let rate = st.mean_gyro - x.gyro_bias_radps;
+    let f_ned = x.q_nb * (st.mean_accel - x.accel_bias_mps2);
+    // At rest f = −g: vertically too (a lift-off's first 0.5 s, a
+    // landing's flare), where the raw test allows |f| ± 0.5 m/s².
+    let vertical_mps2 = (f_ned.z + filter.gravity_mps2()).abs();
+    // The baro-inertial vertical speed, when clearly non-zero: a climb
+    // at constant speed is quiet to the IMU.
+    let v_d = x.vel_ned_mps.z;
+    let climbing = v_d.abs() > z.gps_speed_max_mps && v_d * v_d > 9.0 * filter.variance(VEL + 2);
+    rate.norm() > z.rate_max_aligned_radps
+        || f_ned.xy().norm() > z.horizontal_accel_max_mps2
+        || vertical_mps2 > z.horizontal_accel_max_mps2
+        || climbing
+}
+
+/// Dead reckoning, not at rest: low dynamics (|f| within 0.3 m/s² of g, rate
+/// below 0.2 rad/s) and no banked turn let a loose inclinometer keep tilt
+/// bounded (the tilt source's condition).
+pub fn low_dynamics_without_gps(filter: &Filter, st: &WindowStats, o: &EstimatorOptions) -> bool {
+    (st.mean_accel.norm() - filter.gravity_mps2()).abs() < 0.3
+        && st.mean_gyro.norm() < 0.2
+        && !banked_turn(filter, st, o)
+}
+
+/// A sustained horizontal acceleration the |f| ≈ g test cannot see: a
+/// coordinated turn at bank φ has |f| = g / cos φ (13° passes 0.3 m/s²)
+/// and, at speed, a small rate; its specific force rotated to NED with
+/// the estimated attitude has a horizontal part ≈ g tan φ. Allowed: the
+/// rest test's `zupt.horizontal_accel_max_mps2` plus what a 3σ tilt
+/// error alone would put there (3 g σ_tilt).
+fn banked_turn(filter: &Filter, st: &WindowStats, o: &EstimatorOptions) -> bool {
+    let x = filter.x();
+    let sd = filter.att_std_rpy(&x.q_nb);
+    let allowed = o.zupt.horizontal_accel_max_mps2 + 3.0 * filter.gravity_mps2() * sd.x.max(sd.y);
+    // The horizontal part of the window's bias-corrected specific force,
+    // rotated to NED with the estimated attitude, m/s².
+    let horizontal = (x.q_nb * (st.mean_accel - x.accel_bias_mps2)).xy().norm();
+    horizontal > allowed
 }
 
 #[cfg(test)]

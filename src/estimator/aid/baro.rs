@@ -24,9 +24,12 @@
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
-use super::SampleWindow;
-use crate::estimator::core::Core;
-use crate::estimator::options::BaroOptions;
+use tracing::warn;
+
+use super::source::{AidContext, AidEvent, AidInput, AidSource};
+use super::window::SampleWindow;
+use crate::estimator::filter::Filter;
+use crate::estimator::options::{BaroOptions, EstimatorOptions};
 use crate::estimator::state::{BBARO, N, Nominal, POS};
 use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
 use crate::sample::BaroSample;
@@ -89,7 +92,15 @@ pub struct BaroAid {
     window_flags: WindowFlags,
     /// Resets after a long rejection (see the module doc).
     pub resets: u64,
+    /// It sank into the rotor-wash zone and has not left it (a landing).
+    descended_to_ground: bool,
 }
+
+/// A take-off passes through the rotor-wash zone within this long after the
+/// last rest, µs.
+const GROUND_EFFECT_MAX_US: u64 = 5_000_000;
+/// Sinking faster than this into the rotor-wash zone is a landing, m/s.
+const LANDING_DESCENT_MPS: f64 = 0.2;
 
 /// Of the samples in a window: near the ground if any sample was, the bias
 /// observable only if it was for all (after a break in the stream they
@@ -127,20 +138,41 @@ impl BaroAid {
             window: SampleWindow::new(opts.fuse_rate_hz, 0.0),
             window_flags: WindowFlags::EMPTY,
             resets: 0,
+            descended_to_ground: false,
         }
     }
 
     pub fn clear(&mut self) {
         self.window.clear();
         self.window_flags = WindowFlags::EMPTY;
+        self.descended_to_ground = false;
+    }
+
+    /// The rotor-wash zone: within `ground_effect_height_m` of the ground
+    /// the vehicle last rested on, shortly after that rest (a take-off) or
+    /// after descending into it (a landing: rest comes back only once the
+    /// autopilot's land detector has confirmed the touchdown). Descending
+    /// counts only when the vehicle is known to fly.
+    fn near_ground(&mut self, core: &Filter, time_us: u64, in_air: bool) -> bool {
+        let ground = core.ground();
+        let x = core.x();
+        let height_m = ground.map(|(down_m, _)| down_m - x.pos_ned_m.z);
+        let in_zone = height_m.is_some_and(|h| h < self.opts.ground_effect_height_m);
+        if !in_zone {
+            self.descended_to_ground = false;
+        } else if in_air && x.vel_ned_mps.z > LANDING_DESCENT_MPS {
+            self.descended_to_ground = true;
+        }
+        let since_rest_us = time_us.saturating_sub(ground.map_or(0, |(_, t)| t));
+        in_zone && (since_rest_us < GROUND_EFFECT_MAX_US || self.descended_to_ground)
     }
 
     /// Add one sample; fuse the window's mean when the sample closes it.
     /// `bias_observable` is false while no GPS height is fused: the bias is
     /// then frozen (Schmidt update).
-    pub fn fuse(
+    pub fn fuse_sample(
         &mut self,
-        core: &mut Core,
+        core: &mut Filter,
         s: &BaroSample,
         bias_observable: bool,
         in_ground_effect: bool,
@@ -149,7 +181,7 @@ impl BaroAid {
             return None;
         }
         let alt = pressure_altitude_m(s.pressure_pa);
-        let alt_ref = match core.alt_ref_m {
+        let alt_ref = match core.alt_ref_m() {
             Some(a) => a,
             None => {
                 // First baro sample before any GPS: it defines z = 0, and
@@ -159,8 +191,11 @@ impl BaroAid {
                 // the first fix). Left at that σ (5 m) as a consider state
                 // without GPS, it would take nearly every innovation: the
                 // height barely followed the baro (gain P_zz / (P_zz + P_bb + R)).
-                core.alt_ref_m = Some(alt + core.x.pos_ned_m.z - core.x.baro_bias_m);
-                core.reset_block(BBARO, 1, self.opts.bias_random_walk.powi(2).max(1e-6));
+                let x = core.x();
+                core.set_alt_ref(
+                    alt + x.pos_ned_m.z - x.baro_bias_m,
+                    self.opts.bias_random_walk.powi(2).max(1e-6),
+                );
                 return None;
             }
         };
@@ -172,7 +207,7 @@ impl BaroAid {
         let sigma = measurement_sigma_m(&self.opts, flags.near_ground, mean.count);
         // Innovation and Jacobian at the height of the window's mean time,
         // correction now (the delayed-measurement approximation, as for GPS).
-        let mut x = core.x;
+        let mut x = *core.x();
         x.pos_ned_m = core.state_at(mean.time_us).pos_ned_m;
         let meas = baro_measurement(mean.value, &x, alt_ref, sigma);
         let frozen: &[usize] = if bias_observable { &[] } else { &[BBARO] };
@@ -180,7 +215,7 @@ impl BaroAid {
         if outcome == Outcome::Rejected
             && self.status.rejecting_for_s(s.time_us) >= self.opts.reset_after_s
         {
-            return Some(self.reset(core, meas.innovation[0], bias_observable, sigma));
+            return Some(self.reset_to_baro(core, meas.innovation[0], bias_observable, sigma));
         }
         Some(BaroEvent::Fusion(outcome))
     }
@@ -188,9 +223,9 @@ impl BaroAid {
     /// Make the baro agree with the estimate: `innovation` (measured −
     /// predicted altitude) goes into the bias when GPS height holds the
     /// height, else into the height (`z` is down: `−innovation`).
-    fn reset(
+    fn reset_to_baro(
         &mut self,
-        core: &mut Core,
+        core: &mut Filter,
         innovation_m: f64,
         bias_observable: bool,
         sigma_m: f64,
@@ -198,23 +233,149 @@ impl BaroAid {
         self.resets += 1;
         self.status.rejecting_since_us = None;
         if bias_observable {
-            core.x.baro_bias_m += innovation_m;
-            core.reset_block(BBARO, 1, self.opts.initial_bias_std_m.powi(2));
+            core.reset_baro_bias(
+                core.x().baro_bias_m + innovation_m,
+                self.opts.initial_bias_std_m.powi(2),
+            );
             BaroEvent::Reset { height: false }
         } else {
             let dpos = Vector3::new(0.0, 0.0, -innovation_m);
-            core.x.pos_ned_m += dpos;
             core.reset_block(POS + 2, 1, sigma_m * sigma_m);
-            core.history.shift(&dpos, &Vector3::zeros());
+            core.jump(&dpos, &Vector3::zeros());
             BaroEvent::Reset { height: true }
         }
+    }
+}
+
+impl AidSource for BaroAid {
+    fn from_options(o: &EstimatorOptions) -> BaroAid {
+        BaroAid::new(&o.baro)
+    }
+
+    fn name(&self) -> &'static str {
+        self.status.name
+    }
+
+    fn takes(&self, input: &AidInput) -> bool {
+        matches!(input, AidInput::Baro(_))
+    }
+
+    /// Enabled and initialized (the first sample then sets the altitude
+    /// reference, if no GPS fix has).
+    fn starting_conditions_passing(&self, _input: &AidInput, ctx: &AidContext) -> bool {
+        ctx.initialized && self.opts.enabled
+    }
+
+    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
+        self.starting_conditions_passing(input, ctx)
+    }
+
+    fn fuse(
+        &mut self,
+        filter: &mut Filter,
+        input: &AidInput,
+        ctx: &mut AidContext,
+    ) -> Option<AidEvent> {
+        let AidInput::Baro(s) = input else {
+            return None;
+        };
+        let near_ground = self.near_ground(filter, s.time_us, ctx.in_air);
+        match self.fuse_sample(filter, s, ctx.gps_height_fused, near_ground)? {
+            BaroEvent::Fusion(outcome) => Some(AidEvent::Fused(outcome)),
+            BaroEvent::Reset { height } => {
+                warn!(
+                    t_s = s.time_us as f64 * 1e-6,
+                    "baro rejected for {} s: {} reset so that the baro agrees",
+                    self.opts.reset_after_s,
+                    if height {
+                        "height (no GPS height)"
+                    } else {
+                        "baro bias (GPS height holds)"
+                    }
+                );
+                Some(AidEvent::Reset { jump: height })
+            }
+        }
+    }
+
+    fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {
+        f(&self.status);
+    }
+
+    fn reset(&mut self) {
+        self.clear();
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimator::Estimator;
     use crate::estimator::aid::jacobian_check::{check, generic_state};
+    use crate::sample::{ImuSample, MagSample, Sample};
+
+    /// An IMU sample at rest, level (200 Hz streams in these tests).
+    fn imu_at_rest(time_us: u64) -> Sample {
+        Sample::Imu(ImuSample {
+            time_us,
+            accel_mps2: Vector3::new(0.0, 0.0, -9.81),
+            gyro_radps: Vector3::zeros(),
+            temperature_c: None,
+        })
+    }
+
+    /// At rest for `rest_s` (200 Hz IMU, 50 Hz baro and mag, no GPS), then
+    /// the baro reads `step_m` higher for `step_s`: (baro resets, reset
+    /// counter, the estimate's height above the start at the end, m).
+    fn baro_step_at_rest(step_m: f64, step_s: f64) -> (u64, u8, f64) {
+        let mut cfg = crate::config::Config::embedded_default();
+        // No rotor-wash noise: the baro at its own 0.5 m σ while at rest.
+        cfg.baro.ground_effect_std_m = 0.0;
+        let mut est = Estimator::new(&cfg.estimator_options());
+        let p0 = 95_000.0;
+        // ISA near 95 kPa: dh/dp = −1 / (ρ g), ρ ≈ 1.14 kg/m³.
+        let dp_per_m = -1.14 * 9.81;
+        let (rest_s, total_s) = (30.0, 30.0 + step_s);
+        let mut last = None;
+        for k in 0..(total_s * 200.0) as u64 {
+            let t = 1_000_000 + k * 5_000;
+            last = est.process(&imu_at_rest(t)).or(last);
+            if k % 4 == 0 {
+                let stepped = (k as f64 / 200.0) >= rest_s;
+                est.process(&Sample::Baro(BaroSample {
+                    time_us: t,
+                    pressure_pa: p0 + if stepped { step_m * dp_per_m } else { 0.0 },
+                    temperature_c: None,
+                }));
+                est.process(&Sample::Mag(MagSample {
+                    time_us: t,
+                    field_gauss: Vector3::new(0.2, 0.0, 0.4),
+                }));
+            }
+        }
+        let e = last.expect("aligned at rest");
+        assert!(e.pos_rel_start_ned_m.iter().all(|v| v.is_finite()));
+        (
+            est.baro_resets(),
+            est.reset_counter(),
+            -e.pos_rel_start_ned_m.z,
+        )
+    }
+
+    #[test]
+    fn without_gps_a_baro_step_beyond_the_gate_resets_the_height_to_the_baro() {
+        // Without GPS the baro is the only height reference. 20 m at once is
+        // far outside the gate: rejected, then after
+        // baro.reset_after_s (7 s) the height is reset to the baro, counted,
+        // and the reset counter bumped (the estimate jumped).
+        let (resets, counter, up_m) = baro_step_at_rest(20.0, 15.0);
+        assert_eq!((resets, counter), (1, 1));
+        assert!((up_m - 20.0).abs() < 0.5, "height {up_m} m");
+        // Before reset_after_s it is only rejected.
+        let (resets, counter, up_m) = baro_step_at_rest(20.0, 5.0);
+        assert_eq!((resets, counter), (0, 0));
+        assert!(up_m.abs() < 0.5, "height {up_m} m");
+    }
 
     #[test]
     fn isa_altitude_reference_points() {

@@ -27,9 +27,10 @@ use super::gps_speed::{
     SPEED_3D_MIN_MPS, SpeedMeaningDetector, configured_speed_meaning, gps_speed_3d_measurement,
     horizontal_velocity,
 };
-use crate::estimator::core::Core;
+use super::source::{AidContext, AidEvent, AidInput, AidSource};
 use crate::estimator::earth::Geodetic;
-use crate::estimator::options::GpsOptions;
+use crate::estimator::filter::Filter;
+use crate::estimator::options::{EstimatorOptions, GpsOptions};
 use crate::estimator::state::{GPS_ERR, N, Nominal, POS, VEL};
 use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
 use crate::sample::GpsSample;
@@ -126,19 +127,6 @@ pub fn gps_velocity_measurement(
     }
 }
 
-/// What the estimator must do after a GPS sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum GpsEvent {
-    /// Not usable (failed checks, disabled, or not good for long enough).
-    NotReady,
-    /// Good, and there is no local origin yet: the estimator sets it here.
-    SetOrigin(Geodetic),
-    /// Fused or rejected by the gate.
-    Processed { pos: Outcome, vel: Option<Outcome> },
-    /// Rejected for too long: the state was reset to this fix.
-    Reset,
-}
-
 #[derive(Debug, Clone)]
 pub struct GpsAid {
     pub pos: AidStatus,
@@ -146,6 +134,8 @@ pub struct GpsAid {
     pub check_failures: [u64; 3],
     pub resets: u64,
     good_since_us: Option<u64>,
+    /// The latest fix passed the checks for `good_time_s`.
+    ready_now: bool,
     opts: GpsOptions,
     gate: Gate,
     pub speed_meaning: SpeedMeaningDetector,
@@ -159,6 +149,7 @@ impl GpsAid {
             check_failures: [0; 3],
             resets: 0,
             good_since_us: None,
+            ready_now: false,
             opts: opts.clone(),
             gate: Gate::from_sigma(opts.gate_sigma),
             speed_meaning: SpeedMeaningDetector::configured(configured_speed_meaning(opts))
@@ -236,19 +227,18 @@ impl GpsAid {
             .saturating_sub((self.opts.delay_ms * 1000.0) as u64)
     }
 
-    pub fn on_sample(&mut self, core: &mut Core, s: &GpsSample) -> GpsEvent {
-        if !self.ready(s) {
-            return GpsEvent::NotReady;
-        }
+    /// Fuse a fix that passed the checks: position, then velocity (or the
+    /// 3-D speed), at the fix's time of validity.
+    fn fuse_fix(&mut self, core: &mut Filter, s: &GpsSample) -> AidEvent {
         let fix = Geodetic::from_deg(s.lat_deg, s.lon_deg, s.alt_msl_m);
-        let Some(frame) = core.frame else {
-            return GpsEvent::SetOrigin(fix);
+        let Some(frame) = core.frame() else {
+            return AidEvent::SetOrigin(fix);
         };
         let z = frame.to_ned(&fix);
         let t_valid = self.validity_us(s);
         let past = core.state_at(t_valid);
         let (sh, sv, svel) = self.sigmas(s);
-        let predicted = predict_gps_position(&past.pos_ned_m, &core.x);
+        let predicted = predict_gps_position(&past.pos_ned_m, core.x());
         // The correlated part of the error is carried by the GPS error
         // states; the measurement noise is the white remainder.
         let (wh, wv) = (
@@ -264,7 +254,7 @@ impl GpsAid {
         };
         // The state at the fix's time, now with the position fused.
         let past = core.state_at(t_valid);
-        let vd_std = core.p[(VEL + 2, VEL + 2)].max(0.0).sqrt();
+        let vd_std = core.std(VEL + 2);
         let speed = s.vel_n_mps.hypot(s.vel_e_mps);
         // Only fixes whose position passed the gate make the detector's
         // track: a glitch would fake a velocity.
@@ -288,8 +278,8 @@ impl GpsAid {
                 m.describe()
             );
         }
-        let vel_outcome = if s.vel_valid {
-            let outcome = if self.speed_meaning.p_3d() >= 1.0
+        if s.vel_valid {
+            if self.speed_meaning.p_3d() >= 1.0
                 && past.vel_ned_mps.norm() >= SPEED_3D_MIN_MPS
                 && speed > 0.0
             {
@@ -297,16 +287,13 @@ impl GpsAid {
                 // fuse |v| itself (it informs v_D too) and the course.
                 let course = Vector2::new(s.vel_n_mps, s.vel_e_mps) / speed;
                 let m = gps_speed_3d_measurement(speed, &course, &past.vel_ned_mps, svel);
-                core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us)
+                core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us);
             } else {
                 let (v_ne, sigma) = self.horizontal_velocity(s, svel, past.vel_ned_mps.z, vd_std);
                 let m = gps_velocity_measurement(&v_ne, &past.vel_ned_mps, sigma);
-                core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us)
-            };
-            Some(outcome)
-        } else {
-            None
-        };
+                core.fuse(&m, &self.gate, &[], &mut self.vel, s.time_us);
+            }
+        }
         // Not fused for `reset_after_s` (a long glitch, or the first fixes
         // after an outage) and still rejected: reset to GPS.
         let reset_after = self.opts.reset_after_s;
@@ -315,12 +302,13 @@ impl GpsAid {
         };
         if stale(&self.pos) || stale(&self.vel) {
             self.reset_to_fix(core, &z, &past.pos_ned_m, s, sh, sv, svel);
-            return GpsEvent::Reset;
+            warn!(
+                t_s = s.time_us as f64 * 1e-6,
+                "GPS rejected for too long: position reset to GPS"
+            );
+            return AidEvent::Reset { jump: true };
         }
-        GpsEvent::Processed {
-            pos: pos_outcome,
-            vel: vel_outcome,
-        }
+        AidEvent::Located
     }
 
     /// Reset position (and horizontal velocity, when valid) to the fix. The
@@ -328,7 +316,7 @@ impl GpsAid {
     #[allow(clippy::too_many_arguments)]
     fn reset_to_fix(
         &mut self,
-        core: &mut Core,
+        core: &mut Filter,
         z: &Vector3<f64>,
         past_pos: &Vector3<f64>,
         s: &GpsSample,
@@ -337,25 +325,83 @@ impl GpsAid {
         svel: f64,
     ) {
         let dpos = z - past_pos;
-        core.x.pos_ned_m += dpos;
         core.reset_block(POS, 2, sh * sh);
         core.reset_block(POS + 2, 1, sv * sv);
-        core.x.gps_err_ned_m = Vector3::zeros();
-        core.reset_block(GPS_ERR, 2, self.opts.correlated_error_std_m.powi(2));
-        core.reset_block(GPS_ERR + 2, 1, self.opts.correlated_error_std_v_m.powi(2));
+        core.reset_gps_error(
+            self.opts.correlated_error_std_m.powi(2),
+            self.opts.correlated_error_std_v_m.powi(2),
+        );
         let mut dvel = Vector3::zeros();
         if s.vel_valid {
-            let vd_std = core.p[(VEL + 2, VEL + 2)].max(0.0).sqrt();
-            let (v_ne, sigma) = self.horizontal_velocity(s, svel, core.x.vel_ned_mps.z, vd_std);
-            dvel.x = v_ne.x - core.x.vel_ned_mps.x;
-            dvel.y = v_ne.y - core.x.vel_ned_mps.y;
-            core.x.vel_ned_mps += dvel;
+            let vd_std = core.std(VEL + 2);
+            let v = core.x().vel_ned_mps;
+            let (v_ne, sigma) = self.horizontal_velocity(s, svel, v.z, vd_std);
+            dvel.x = v_ne.x - v.x;
+            dvel.y = v_ne.y - v.y;
             core.reset_block(VEL, 2, sigma * sigma);
         }
-        core.history.shift(&dpos, &dvel);
+        core.jump(&dpos, &dvel);
         self.pos.rejecting_since_us = None;
         self.vel.rejecting_since_us = None;
         self.resets += 1;
+    }
+}
+
+impl AidSource for GpsAid {
+    /// The receiver latency is counted against the IMU's own lag (see
+    /// `aid::source::lag_adjusted_delay_ms`).
+    fn from_options(o: &EstimatorOptions) -> GpsAid {
+        let mut g = o.gps.clone();
+        g.delay_ms = super::source::lag_adjusted_delay_ms(g.delay_ms, o);
+        GpsAid::new(&g)
+    }
+
+    fn name(&self) -> &'static str {
+        self.pos.name
+    }
+
+    fn takes(&self, input: &AidInput) -> bool {
+        matches!(input, AidInput::Gps(_))
+    }
+
+    /// Every fix counts for the checks' `good_time_s`, initialized or not.
+    fn observe(&mut self, input: &AidInput, _ctx: &AidContext) {
+        if let AidInput::Gps(s) = input {
+            self.ready_now = self.ready(s);
+        }
+    }
+
+    /// Enabled, and the checks passed continuously for `good_time_s`.
+    fn starting_conditions_passing(&self, _input: &AidInput, ctx: &AidContext) -> bool {
+        ctx.initialized && self.ready_now
+    }
+
+    /// The same test per fix: a failed check restarts `good_time_s`.
+    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
+        self.starting_conditions_passing(input, ctx)
+    }
+
+    fn fuse(
+        &mut self,
+        filter: &mut Filter,
+        input: &AidInput,
+        _ctx: &mut AidContext,
+    ) -> Option<AidEvent> {
+        match input {
+            AidInput::Gps(s) => Some(self.fuse_fix(filter, s)),
+            _ => None,
+        }
+    }
+
+    fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {
+        f(&self.pos);
+        f(&self.vel);
+    }
+
+    /// A new aid (its timers are on the old boot clock), keeping the counters.
+    fn reset(&mut self) {
+        let old = std::mem::replace(self, GpsAid::new(&self.opts.clone()));
+        self.carry_counters_from(&old);
     }
 }
 

@@ -11,10 +11,12 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::{SampleWindow, wrap_pi};
-use crate::estimator::core::Core;
-use crate::estimator::magfield::EarthField;
-use crate::estimator::options::MagOptions;
+use super::source::{AidContext, AidEvent, AidInput, AidSource};
+use super::window::SampleWindow;
+use crate::estimator::earth::wrap_pi;
+use crate::estimator::filter::Filter;
+use crate::estimator::magfield::{EarthField, parse_date, wmm_field};
+use crate::estimator::options::{EstimatorOptions, MagOptions};
 use crate::estimator::state::{ATT, MAG_B, MAG_N, N, Nominal, skew};
 use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
 use crate::sample::MagSample;
@@ -165,6 +167,13 @@ pub struct MagAid {
     pub model: Option<EarthField>,
     /// The samples since the last fusion.
     window: SampleWindow<Vector3<f64>>,
+    /// The date the field model is evaluated at (`mag.model_date`).
+    model_date: world_magnetic_model::time::Date,
+    /// The model before any fix: none with GPS (the location is unknown
+    /// until the first fix: the field is then not checked against one, the
+    /// earth-field state starts from the measured field, and the declination
+    /// is applied at the fix); without GPS, at the configured location.
+    default_model: Option<EarthField>,
 }
 
 impl MagAid {
@@ -177,6 +186,17 @@ impl MagAid {
             gate: Gate::from_sigma(opts.gate_sigma),
             model: None,
             window: SampleWindow::new(opts.fuse_rate_hz, Vector3::zeros()),
+            model_date: parse_date(&opts.model_date)
+                .unwrap_or_else(|| parse_date("2026-07-01").expect("valid date")),
+            default_model: None,
+        }
+    }
+
+    /// The field model at this location, when the WMM covers it (else the
+    /// model is kept).
+    pub fn locate(&mut self, lat_deg: f64, lon_deg: f64, alt_m: f64) {
+        if let Some(field) = wmm_field(lat_deg, lon_deg, alt_m, self.model_date) {
+            self.model = Some(field);
         }
     }
 
@@ -193,28 +213,25 @@ impl MagAid {
     }
 
     /// Accumulate a sample; fuse the window mean when the window is full.
-    pub fn on_sample(&mut self, core: &mut Core, s: &MagSample) -> Option<Outcome> {
-        if !self.opts.enabled {
-            return None;
-        }
+    fn on_sample(&mut self, core: &mut Filter, s: &MagSample) -> Option<Outcome> {
         let mean = self.window.push(s.field_gauss, s.time_us)?;
         let valid_us = mean
             .time_us
             .saturating_sub((self.opts.delay_ms * 1e3) as u64);
-        Some(self.fuse(core, &mean.value, valid_us, s.time_us))
+        Some(self.fuse_field(core, &mean.value, valid_us, s.time_us))
     }
 
     /// Fuse the field `m_b`, valid at `valid_us`, received at `time_us`.
-    fn fuse(
+    fn fuse_field(
         &mut self,
-        core: &mut Core,
+        core: &mut Filter,
         m_b: &Vector3<f64>,
         valid_us: u64,
         time_us: u64,
     ) -> Outcome {
         // The delayed-measurement approximation (as for GPS): innovation and
         // Jacobian at the attitude of the time of validity, correction now.
-        let mut x = core.x;
+        let mut x = *core.x();
         x.q_nb = core.state_at(valid_us).q_nb;
         let m_n_measured = x.q_nb * (m_b - x.mag_bias_body_gauss);
         let consistent = match &self.model {
@@ -229,7 +246,7 @@ impl MagAid {
         if !consistent {
             self.disturbed += 1;
         }
-        core.mag_states_frozen = !use_3d;
+        core.freeze_mag_states(!use_3d);
         if use_3d {
             let m = mag_3d_measurement(m_b, &x, self.opts.noise_gauss);
             core.fuse(&m, &self.gate, &[], &mut self.status_3d, time_us)
@@ -247,6 +264,65 @@ impl MagAid {
                 time_us,
             )
         }
+    }
+}
+
+impl AidSource for MagAid {
+    /// The field's delay is counted against the IMU's own lag (see
+    /// `aid::source::lag_adjusted_delay_ms`).
+    fn from_options(o: &EstimatorOptions) -> MagAid {
+        let mut m = o.mag.clone();
+        m.delay_ms = super::source::lag_adjusted_delay_ms(m.delay_ms, o);
+        let mut aid = MagAid::new(&m);
+        if !o.gps.enabled {
+            let f = &o.filter;
+            aid.default_model = wmm_field(
+                f.default_lat_deg,
+                f.default_lon_deg,
+                f.default_alt_m,
+                aid.model_date,
+            );
+        }
+        aid.model = aid.default_model;
+        aid
+    }
+
+    fn name(&self) -> &'static str {
+        self.status_3d.name
+    }
+
+    fn takes(&self, input: &AidInput) -> bool {
+        matches!(input, AidInput::Mag(_))
+    }
+
+    fn starting_conditions_passing(&self, _input: &AidInput, ctx: &AidContext) -> bool {
+        ctx.initialized && self.opts.enabled
+    }
+
+    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
+        self.starting_conditions_passing(input, ctx)
+    }
+
+    fn fuse(
+        &mut self,
+        filter: &mut Filter,
+        input: &AidInput,
+        _ctx: &mut AidContext,
+    ) -> Option<AidEvent> {
+        let AidInput::Mag(s) = input else {
+            return None;
+        };
+        self.on_sample(filter, s).map(AidEvent::Fused)
+    }
+
+    fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {
+        f(&self.status_3d);
+        f(&self.status_heading);
+    }
+
+    fn reset(&mut self) {
+        self.clear();
+        self.model = self.default_model;
     }
 }
 

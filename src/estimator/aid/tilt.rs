@@ -6,9 +6,10 @@
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
-use super::RateLimit;
-use crate::estimator::core::Core;
-use crate::estimator::options::TiltOptions;
+use super::source::{AidContext, AidEvent, AidInput, AidSource};
+use super::window::RateLimit;
+use crate::estimator::filter::Filter;
+use crate::estimator::options::{EstimatorOptions, TiltOptions};
 use crate::estimator::state::{ATT, BA, N, Nominal, skew};
 use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
 
@@ -54,32 +55,68 @@ impl TiltAid {
             limit: RateLimit::new(opts.rate_hz),
         }
     }
+}
 
-    pub fn clear(&mut self) {
-        self.limit.clear();
+impl AidSource for TiltAid {
+    fn from_options(o: &EstimatorOptions) -> TiltAid {
+        TiltAid::new(&o.tilt)
     }
 
-    /// Fuse the window-mean specific force, σ scaled by `sigma_scale`.
-    pub fn on_quiet(
+    fn name(&self) -> &'static str {
+        self.status.name
+    }
+
+    fn takes(&self, input: &AidInput) -> bool {
+        matches!(input, AidInput::Quiet(_))
+    }
+
+    /// At rest, unless this window's zero velocity was rejected (then the
+    /// specific force is not rest's either); or, without GPS, under low
+    /// dynamics (`QuietWindow::low_dynamics_without_gps`).
+    fn starting_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
+        let AidInput::Quiet(q) = input else {
+            return false;
+        };
+        let rest = q.at_rest && ctx.zero_velocity != Some(Outcome::Rejected);
+        ctx.initialized && self.opts.enabled && (rest || (!q.at_rest && q.low_dynamics_without_gps))
+    }
+
+    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
+        self.starting_conditions_passing(input, ctx)
+    }
+
+    /// The window-mean specific force at most at `tilt.rate_hz`; its σ five
+    /// times larger under low dynamics than at rest (it covers the
+    /// unmodelled accelerations).
+    fn fuse(
         &mut self,
-        core: &mut Core,
-        time_us: u64,
-        mean_accel: &Vector3<f64>,
-        sigma_scale: f64,
-    ) -> Option<Outcome> {
-        if !self.opts.enabled {
+        filter: &mut Filter,
+        input: &AidInput,
+        _ctx: &mut AidContext,
+    ) -> Option<AidEvent> {
+        let AidInput::Quiet(q) = input else {
+            return None;
+        };
+        if !self.limit.ready(q.time_us) {
             return None;
         }
-        if !self.limit.ready(time_us) {
-            return None;
-        }
+        let sigma_scale = if q.at_rest { 1.0 } else { 5.0 };
         let m = tilt_measurement(
-            mean_accel,
-            &core.x,
-            &core.gravity_n,
+            &q.mean_accel_mps2,
+            filter.x(),
+            filter.gravity_n(),
             self.opts.noise_mps2 * sigma_scale,
         );
-        Some(core.fuse(&m, &self.gate, &[], &mut self.status, time_us))
+        let o = filter.fuse(&m, &self.gate, &[], &mut self.status, q.time_us);
+        Some(AidEvent::Fused(o))
+    }
+
+    fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {
+        f(&self.status);
+    }
+
+    fn reset(&mut self) {
+        self.limit.clear();
     }
 }
 
