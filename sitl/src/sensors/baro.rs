@@ -6,7 +6,7 @@
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::gauss;
+use super::noise::gauss;
 use crate::scenario::BaroConfig;
 
 const P0_PA: f64 = 101_325.0;

@@ -6,7 +6,7 @@
 use nalgebra::Vector3;
 use rand_chacha::ChaCha8Rng;
 
-use super::{GaussMarkov3, gauss3};
+use super::noise::{GaussMarkov3, gauss3};
 use crate::geodesy::Geodetic;
 use crate::scenario::GpsConfig;
 use crate::truth::TruthState;

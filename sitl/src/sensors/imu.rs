@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::gauss3;
+use super::noise::gauss3;
 use crate::scenario::ImuConfig;
 
 const G0: f64 = 9.806_65;

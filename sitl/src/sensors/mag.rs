@@ -13,7 +13,7 @@ use world_magnetic_model::uom::si::f32::{Angle, Length};
 use world_magnetic_model::uom::si::length::meter;
 use world_magnetic_model::uom::si::magnetic_flux_density::nanotesla;
 
-use super::gauss3;
+use super::noise::gauss3;
 use crate::scenario::{MagConfig, Scenario};
 
 /// The WMM earth field at the scenario origin, NED, gauss.

@@ -6,7 +6,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 use rand_chacha::ChaCha8Rng;
 
-use super::GaussMarkov3;
+use super::noise::GaussMarkov3;
 use crate::scenario::OnboardConfig;
 use crate::truth::TruthState;
 
