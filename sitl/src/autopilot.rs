@@ -10,7 +10,7 @@ use mavlink::Message;
 use mavlink::dialects::common::{MavAutopilot, MavCmd, MavMessage, MavResult};
 use nalgebra::Vector3;
 
-use crate::Flavour;
+use crate::flavour::Flavour;
 use crate::faults::{Fault, sensor_faults_at};
 use crate::geodesy::Geodetic;
 use crate::live_score::{EstimateScorer, Rms, TruthPoint};

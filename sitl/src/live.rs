@@ -18,7 +18,7 @@ use tokio::net::UdpSocket;
 use tokio::sync::watch;
 use tokio::time::Instant;
 
-use crate::Flavour;
+use crate::flavour::Flavour;
 use crate::autopilot::{Autopilot, AutopilotStats};
 use crate::link::{LinkShaper, LinkStats};
 use crate::live_score::EstimateScore;

@@ -19,7 +19,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::Flavour;
+use crate::flavour::Flavour;
 use crate::autopilot::{Autopilot, TickInfo};
 use crate::link::{LinkShaper, LinkStats};
 use crate::scenario::Scenario;

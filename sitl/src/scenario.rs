@@ -79,7 +79,20 @@ pub struct Scenario {
     /// autopilot sends: `full` (default), `armed` or `none`
     /// (see `vehicle_state`).
     #[serde(default)]
-    pub autopilot_state: crate::vehicle_state::AutopilotState,
+    pub autopilot_state: AutopilotState,
+}
+
+/// How much of the vehicle's state the mock autopilot sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AutopilotState {
+    /// HEARTBEAT armed flag and EXTENDED_SYS_STATE.
+    #[default]
+    Full,
+    /// HEARTBEAT armed flag only.
+    Armed,
+    /// Neither (every HEARTBEAT disarmed, no EXTENDED_SYS_STATE).
+    None,
 }
 
 fn default_vehicle() -> String {
@@ -417,10 +430,10 @@ impl Scenario {
     }
 
     /// IMU sample rate for a flavour, Hz.
-    pub fn imu_rate_hz(&self, flavour: crate::Flavour) -> f64 {
+    pub fn imu_rate_hz(&self, flavour: crate::flavour::Flavour) -> f64 {
         match flavour {
-            crate::Flavour::Px4 => self.imu.rate_hz,
-            crate::Flavour::ArduPilot => self.imu.ardupilot_rate_hz,
+            crate::flavour::Flavour::Px4 => self.imu.rate_hz,
+            crate::flavour::Flavour::ArduPilot => self.imu.ardupilot_rate_hz,
         }
     }
 

@@ -6,7 +6,7 @@
 
 use mavlink::dialects::common::MavResult;
 
-use crate::Flavour;
+use crate::flavour::Flavour;
 use crate::scenario::Scenario;
 
 /// Message ids used here.

@@ -19,9 +19,9 @@
 //! whatever is said.
 
 use mavlink::dialects::common::MavLandedState;
-use serde::Deserialize;
 
-use crate::Flavour;
+use crate::flavour::Flavour;
+pub use crate::scenario::AutopilotState;
 use crate::scenario::Scenario;
 use crate::trajectory::Trajectory;
 
@@ -31,19 +31,6 @@ pub const ARM_BEFORE_LIFTOFF_S: f64 = 2.0;
 pub const LAND_DETECT_S: f64 = 1.0;
 /// A fixed wing flies above this ground speed, m/s.
 pub const FW_FLYING_SPEED_MPS: f64 = 5.0;
-
-/// How much of the vehicle's state the mock autopilot sends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AutopilotState {
-    /// HEARTBEAT armed flag and EXTENDED_SYS_STATE.
-    #[default]
-    Full,
-    /// HEARTBEAT armed flag only.
-    Armed,
-    /// Neither (every HEARTBEAT disarmed, no EXTENDED_SYS_STATE).
-    None,
-}
 
 /// The armed window and the land detector's verdict over the flight.
 #[derive(Debug, Clone)]
