@@ -30,8 +30,11 @@
 //!   (`Display`: a table), [`score_csv_with`] + [`ScoreOptions`] for a time
 //!   window (e.g. a GPS outage).
 //! - Lower level: [`Autopilot`] (step the simulation, feed it datagrams),
+//!   [`wire::FlavourBehaviour`] (what a flavour does differently, implemented
+//!   beside its encoders by [`wire::px4::Px4`] and [`wire::ardupilot::ArduPilot`]),
 //!   [`acceptance`] (PX4 / ArduPilot ODOMETRY rules), [`timesync::Px4Timesync`]
-//!   (PX4's offset filter), [`truth::TruthModel`], the sensor models.
+//!   (PX4's offset filter), [`truth::TruthModel`], the sensor models
+//!   ([`sensors::suite::SensorSuite`] samples them all on the IMU's clock).
 //!
 //! # What each flavour sends (defaults; MAV_CMD_SET_MESSAGE_INTERVAL changes them)
 //! - PX4 (HEARTBEAT `MAV_AUTOPILOT_PX4`): HIGHRES_IMU at the IMU rate (200 Hz)

@@ -18,8 +18,8 @@ use tokio::net::UdpSocket;
 use tokio::sync::watch;
 use tokio::time::Instant;
 
-use crate::flavour::Flavour;
 use crate::autopilot::{Autopilot, AutopilotStats};
+use crate::flavour::Flavour;
 use crate::link::{LinkShaper, LinkStats};
 use crate::live_score::EstimateScore;
 use crate::scenario::Scenario;

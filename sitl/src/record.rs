@@ -19,8 +19,8 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::flavour::Flavour;
 use crate::autopilot::{Autopilot, TickInfo};
+use crate::flavour::Flavour;
 use crate::link::{LinkShaper, LinkStats};
 use crate::scenario::Scenario;
 

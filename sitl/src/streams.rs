@@ -6,9 +6,6 @@
 
 use mavlink::dialects::common::MavResult;
 
-use crate::flavour::Flavour;
-use crate::scenario::Scenario;
-
 /// Message ids used here.
 pub mod id {
     pub const HEARTBEAT: u32 = 0;
@@ -43,52 +40,18 @@ pub struct StreamTable {
     entries: Vec<Entry>,
 }
 
-fn us(hz: f64) -> Option<u64> {
+/// The interval of a stream at `hz`, µs.
+pub fn period_us(hz: f64) -> Option<u64> {
     Some((1e6 / hz).round() as u64)
 }
 
 impl StreamTable {
-    /// The default streams of `flavour` for scenario `sc`.
-    pub fn new(flavour: Flavour, sc: &Scenario) -> Self {
-        let imu = us(sc.imu_rate_hz(flavour));
-        let baro = us(sc.baro.rate_hz);
-        let gps = us(sc.gps.rate_hz);
-        let list: Vec<(u32, Option<u64>)> = match flavour {
-            Flavour::Px4 => vec![
-                (id::HEARTBEAT, us(1.0)),
-                (id::SYSTEM_TIME, us(1.0)),
-                (id::GPS_RAW_INT, gps),
-                (id::SCALED_IMU, None),
-                (id::SCALED_PRESSURE, baro),
-                (id::ATTITUDE, us(50.0)),
-                (id::ATTITUDE_QUATERNION, us(50.0)),
-                (id::LOCAL_POSITION_NED, us(30.0)),
-                (id::HIGHRES_IMU, imu),
-                (id::TIMESYNC, us(10.0)),
-                (id::ESTIMATOR_STATUS, us(1.0)),
-                (id::EXTENDED_SYS_STATE, us(1.0)),
-                // PX4's own estimate; with MAV_ODOM_LP = 1 the echo of the
-                // companion's (the mock sends only the echo).
-                (id::ODOMETRY, us(30.0)),
-            ],
-            Flavour::ArduPilot => vec![
-                (id::HEARTBEAT, us(1.0)),
-                (id::SYSTEM_TIME, us(1.0)),
-                (id::GPS_RAW_INT, gps),
-                (id::SCALED_IMU, imu),
-                (id::RAW_IMU, imu),
-                (id::SCALED_PRESSURE, baro),
-                (id::ATTITUDE, us(10.0)),
-                (id::LOCAL_POSITION_NED, us(10.0)),
-                (id::HIGHRES_IMU, None),
-                (id::SCALED_IMU2, imu),
-                (id::EKF_STATUS_REPORT, us(1.0)),
-                // ArduCopter streams it only when asked.
-                (id::EXTENDED_SYS_STATE, None),
-            ],
-        };
+    /// A schedule starting from `defaults`, `(message id, interval µs)`
+    /// (`None`: known but off until asked); a flavour's defaults come from
+    /// [`crate::wire::FlavourBehaviour::default_streams`].
+    pub fn new(defaults: Vec<(u32, Option<u64>)>) -> Self {
         Self {
-            entries: list
+            entries: defaults
                 .into_iter()
                 .map(|(id, d)| Entry {
                     id,
@@ -159,11 +122,18 @@ impl StreamTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::flavour::Flavour;
+    use crate::scenario::Scenario;
+    use crate::wire::behaviour_of;
+
+    fn defaults(flavour: Flavour) -> StreamTable {
+        let sc = Scenario::load("survey").unwrap();
+        StreamTable::new(behaviour_of(flavour, &sc).default_streams(&sc))
+    }
 
     #[test]
     fn interval_semantics_follow_the_spec() {
-        let sc = Scenario::load("survey").unwrap();
-        let mut t = StreamTable::new(Flavour::ArduPilot, &sc);
+        let mut t = defaults(Flavour::ArduPilot);
         assert_eq!(
             t.interval_us(id::HIGHRES_IMU),
             Some(None),
@@ -194,8 +164,7 @@ mod tests {
 
     #[test]
     fn due_keeps_the_requested_rate() {
-        let sc = Scenario::load("survey").unwrap();
-        let mut t = StreamTable::new(Flavour::Px4, &sc);
+        let mut t = defaults(Flavour::Px4);
         t.set_interval(105.0, 10_000.0, 0);
         // 200 Hz samples, 100 Hz requested: every other one.
         let sent = (0..200u64)

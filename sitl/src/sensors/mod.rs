@@ -9,5 +9,6 @@ pub mod imu;
 pub mod mag;
 pub mod noise;
 pub mod onboard;
+pub mod suite;
 
 pub use noise::{GaussMarkov3, Stream, gauss, gauss3, rng};

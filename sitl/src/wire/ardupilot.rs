@@ -3,11 +3,25 @@
 //! mrad/s, field in mgauss — as i16 (saturating), temperature in c°C.
 //! Also EKF_STATUS_REPORT (#193), which is in the ardupilotmega dialect, not
 //! the common one we compile: built here from its documented byte layout.
+//!
+//! And ArduPilot's ways ([`ArduPilot`]): its default streams, GPS stamps in
+//! UNIX time, AP_VisualOdom's acceptance rules, no TIMESYNC of its own (it
+//! answers requests), EKF_STATUS_REPORT and the EKF3 STATUSTEXTs when it
+//! starts or stops using the companion's estimate.
 
-use mavlink::dialects::common::{MavMessage, RAW_IMU_DATA, SCALED_IMU_DATA, SCALED_IMU2_DATA};
+use mavlink::dialects::common::{
+    MavAutopilot, MavMessage, MavSeverity, RAW_IMU_DATA, SCALED_IMU_DATA, SCALED_IMU2_DATA,
+    TIMESYNC_DATA,
+};
 use nalgebra::Vector3;
 
+use super::behaviour::{EkfView, FlavourBehaviour, Outbox};
+use super::common;
+use crate::acceptance::Rules;
+use crate::scenario::Scenario;
 use crate::sensors::imu::ImuReading;
+use crate::streams::{StreamTable, id, period_us};
+use crate::timesync::Px4Timesync;
 
 const G0: f64 = 9.806_65;
 
@@ -123,6 +137,114 @@ pub fn raw_imu(boot_us: u64, imu: &ImuReading, mag_gauss: &Vector3<f64>) -> MavM
         id: 0,
         temperature: TEMP_CDEG,
     })
+}
+
+/// ArduPilot's behaviour.
+#[derive(Debug, Clone, Default)]
+pub struct ArduPilot {
+    /// "EKF3 IMUn is using external nav data" sent for the current run of estimates.
+    announced: bool,
+}
+
+impl ArduPilot {
+    /// EKF3 tells each of its cores (one per IMU: the mock has two).
+    fn statustext_per_core(tx: &mut dyn Outbox, what: &str) {
+        for imu in 0..2 {
+            tx.send(&common::statustext(
+                MavSeverity::MAV_SEVERITY_INFO,
+                &format!("EKF3 IMU{imu} {what}"),
+            ));
+        }
+    }
+}
+
+impl FlavourBehaviour for ArduPilot {
+    fn heartbeat_autopilot(&self) -> MavAutopilot {
+        MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
+    }
+
+    fn default_streams(&self, sc: &Scenario) -> Vec<(u32, Option<u64>)> {
+        let imu = period_us(sc.imu.ardupilot_rate_hz);
+        vec![
+            (id::HEARTBEAT, period_us(1.0)),
+            (id::SYSTEM_TIME, period_us(1.0)),
+            (id::GPS_RAW_INT, period_us(sc.gps.rate_hz)),
+            (id::SCALED_IMU, imu),
+            (id::RAW_IMU, imu),
+            (id::SCALED_PRESSURE, period_us(sc.baro.rate_hz)),
+            (id::ATTITUDE, period_us(10.0)),
+            (id::LOCAL_POSITION_NED, period_us(10.0)),
+            (id::HIGHRES_IMU, None),
+            (id::SCALED_IMU2, imu),
+            (id::EKF_STATUS_REPORT, period_us(1.0)),
+            // ArduCopter streams it only when asked.
+            (id::EXTENDED_SYS_STATE, None),
+        ]
+    }
+
+    /// ArduPilot sends AP_GPS::time_epoch_usec(): the fix's GPS epoch
+    /// extrapolated to now, as UNIX µs. The receiver's latency sits before
+    /// the stamp, as with PX4.
+    fn gps_time_usec(&self, _boot_us: u64, unix_us: u64) -> u64 {
+        unix_us
+    }
+
+    fn rules(&self) -> Rules {
+        Rules::ArduPilot
+    }
+
+    /// ArduPilot sends no requests of its own.
+    fn timesync_answer(&self, _ts: &TIMESYNC_DATA, _boot_us: u64, _filter: &mut Px4Timesync) {}
+
+    fn estimate_accepted(&mut self, _msg: &MavMessage, _synced_stamp: Option<u64>, new_run: bool) {
+        if new_run {
+            self.announced = false;
+        }
+    }
+
+    /// The EKF3 STATUSTEXTs when the companion's estimate is taken up or
+    /// lost, and EKF_STATUS_REPORT.
+    fn send_own_streams(&mut self, v: &EkfView, streams: &mut StreamTable, tx: &mut dyn Outbox) {
+        if self.announced && !v.fused {
+            // The source timed out: with GPS gone too, EKF3 says so.
+            self.announced = false;
+            if !v.aided {
+                Self::statustext_per_core(tx, "stopped aiding");
+            }
+        }
+        if v.fused && !self.announced {
+            self.announced = true;
+            Self::statustext_per_core(tx, "is using external nav data");
+        }
+        if streams.due(id::EKF_STATUS_REPORT, v.boot_us, v.tol_us) {
+            use ekf_flags::*;
+            let flags = ATTITUDE
+                | VELOCITY_VERT
+                | POS_VERT_ABS
+                | if v.aided {
+                    VELOCITY_HORIZ
+                        | POS_HORIZ_REL
+                        | POS_HORIZ_ABS
+                        | PRED_POS_HORIZ_REL
+                        | PRED_POS_HORIZ_ABS
+                } else {
+                    CONST_POS_MODE
+                };
+            // Test ratios of a healthy EKF (innovation / gate).
+            let ratios = [0.1, 0.15, 0.1, 0.05, 0.0];
+            let p = ekf_status_report_payload(flags, ratios);
+            tx.send_raw(
+                "EKF_STATUS_REPORT",
+                EKF_STATUS_REPORT_ID,
+                EKF_STATUS_REPORT_CRC_EXTRA,
+                &p,
+            );
+        }
+    }
+
+    fn reboot(&mut self) {
+        self.announced = false;
+    }
 }
 
 #[cfg(test)]

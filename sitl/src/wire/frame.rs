@@ -185,24 +185,30 @@ mod tests {
     use super::*;
     use mavlink::dialects::common::{HEARTBEAT_DATA, TIMESYNC_DATA};
 
+    /// `n` TIMESYNC frames from one writer: `tc1` = i, `ts1` = `ts1_from` + i.
+    fn timesync_frames(n: i64, ts1_from: i64) -> Vec<u8> {
+        let mut w = FrameWriter::default();
+        let mut out = vec![];
+        for i in 0..n {
+            w.encode_into(
+                &MavMessage::TIMESYNC(TIMESYNC_DATA {
+                    tc1: i,
+                    ts1: ts1_from + i,
+                    target_system: 0,
+                    target_component: 0,
+                }),
+                &mut out,
+            );
+        }
+        out
+    }
+
     /// Garbage, every truncation of a valid stream, and random corruption are
     /// counted and skipped, never a panic; intact frames after them still parse.
     #[test]
     fn bad_input_never_panics() {
         use rand::{Rng, SeedableRng};
-        let mut w = FrameWriter::default();
-        let mut good = vec![];
-        for i in 0..4 {
-            w.encode_into(
-                &MavMessage::TIMESYNC(TIMESYNC_DATA {
-                    tc1: i,
-                    ts1: i,
-                    target_system: 0,
-                    target_component: 0,
-                }),
-                &mut good,
-            );
-        }
+        let good = timesync_frames(4, 0);
         for cut in 0..good.len() {
             let mut st = RxStats::default();
             let mut out = vec![];
@@ -232,19 +238,7 @@ mod tests {
     /// and CRC check, not ours): header ids, sequence, and the message.
     #[test]
     fn mavlink_crate_reader_accepts_our_frames() {
-        let mut w = FrameWriter::default();
-        let mut stream = vec![];
-        for i in 0..3 {
-            w.encode_into(
-                &MavMessage::TIMESYNC(TIMESYNC_DATA {
-                    tc1: i,
-                    ts1: 10 + i,
-                    target_system: 0,
-                    target_component: 0,
-                }),
-                &mut stream,
-            );
-        }
+        let stream = timesync_frames(3, 10);
         let mut r = mavlink::MavlinkReader::new(std::io::Cursor::new(stream));
         for i in 0..3 {
             let (h, m): (MavHeader, MavMessage) = r.read_message(MavlinkVersion::V2).unwrap();

@@ -4,12 +4,27 @@
 //! HIGHRES_IMU, the barometer bits (abs pressure 0x200, pressure altitude
 //! 0x800, temperature 0x1000) only with a new barometer sample; the held
 //! (previous) values fill the fields otherwise, as PX4 does.
+//!
+//! And PX4's ways ([`Px4`]): its default streams, GPS stamps on the boot
+//! clock, TIMESYNC requests and its offset filter, EKF2's acceptance rules,
+//! ESTIMATOR_STATUS and ODOMETRY (its own estimate, or with `MAV_ODOM_LP`
+//! the echo of the last accepted one).
 
-use mavlink::dialects::common::{HIGHRES_IMU_DATA, HighresImuUpdatedFlags, MavMessage};
+use mavlink::dialects::common::{
+    EstimatorStatusFlags, HIGHRES_IMU_DATA, HighresImuUpdatedFlags, MavAutopilot, MavMessage,
+    ODOMETRY_DATA, TIMESYNC_DATA,
+};
 use nalgebra::Vector3;
 
+use super::behaviour::{EkfView, FlavourBehaviour, Outbox};
+use super::common;
+use super::frame::SYSTEM_ID;
+use crate::acceptance::Rules;
+use crate::scenario::Scenario;
 use crate::sensors::baro::{BaroReading, isa_altitude_m};
 use crate::sensors::imu::ImuReading;
+use crate::streams::{StreamTable, id, period_us};
+use crate::timesync::Px4Timesync;
 
 /// Accelerometer and gyro bits.
 pub const UPDATED_IMU: u16 = 0x3F;
@@ -52,6 +67,129 @@ pub fn highres_imu(
         fields_updated: HighresImuUpdatedFlags::from_bits_retain(bits),
         id: 0,
     })
+}
+
+/// PX4's behaviour.
+#[derive(Debug, Clone)]
+pub struct Px4 {
+    /// 1σ position accuracy of its own estimate, m (ESTIMATOR_STATUS).
+    pos_sigma_m: f64,
+    /// `MAV_ODOM_LP`: ODOMETRY echoes the companion's estimate.
+    odom_loopback: bool,
+    /// With `MAV_ODOM_LP`: the last accepted ODOMETRY, stamped as PX4 would, not yet echoed.
+    echo: Option<ODOMETRY_DATA>,
+}
+
+impl Px4 {
+    /// PX4 flying `sc`.
+    pub fn new(sc: &Scenario) -> Px4 {
+        Px4 {
+            pos_sigma_m: sc.onboard.pos_sigma_m,
+            odom_loopback: sc.px4_odom_loopback,
+            echo: None,
+        }
+    }
+}
+
+impl FlavourBehaviour for Px4 {
+    fn heartbeat_autopilot(&self) -> MavAutopilot {
+        MavAutopilot::MAV_AUTOPILOT_PX4
+    }
+
+    fn default_streams(&self, sc: &Scenario) -> Vec<(u32, Option<u64>)> {
+        vec![
+            (id::HEARTBEAT, period_us(1.0)),
+            (id::SYSTEM_TIME, period_us(1.0)),
+            (id::GPS_RAW_INT, period_us(sc.gps.rate_hz)),
+            (id::SCALED_IMU, None),
+            (id::SCALED_PRESSURE, period_us(sc.baro.rate_hz)),
+            (id::ATTITUDE, period_us(50.0)),
+            (id::ATTITUDE_QUATERNION, period_us(50.0)),
+            (id::LOCAL_POSITION_NED, period_us(30.0)),
+            (id::HIGHRES_IMU, period_us(sc.imu.rate_hz)),
+            (id::TIMESYNC, period_us(10.0)),
+            (id::ESTIMATOR_STATUS, period_us(1.0)),
+            (id::EXTENDED_SYS_STATE, period_us(1.0)),
+            // PX4's own estimate; with MAV_ODOM_LP = 1 the echo of the
+            // companion's (the mock sends only the echo).
+            (id::ODOMETRY, period_us(30.0)),
+        ]
+    }
+
+    /// PX4 stamps the fix when its driver receives it (boot clock).
+    fn gps_time_usec(&self, boot_us: u64, _unix_us: u64) -> u64 {
+        boot_us
+    }
+
+    fn rules(&self) -> Rules {
+        Rules::Px4
+    }
+
+    fn timesync_answer(&self, ts: &TIMESYNC_DATA, boot_us: u64, filter: &mut Px4Timesync) {
+        if ts.target_system == 0 || ts.target_system == SYSTEM_ID {
+            filter.update(boot_us, ts.tc1, ts.ts1);
+        }
+    }
+
+    fn estimate_accepted(&mut self, msg: &MavMessage, synced_stamp: Option<u64>, _new_run: bool) {
+        // PX4 MAV_ODOM_LP streams back vehicle_visual_odometry: the pose it
+        // received, stamped on its own clock.
+        if let (MavMessage::ODOMETRY(o), Some(ts)) = (msg, synced_stamp) {
+            self.echo = Some(ODOMETRY_DATA {
+                time_usec: ts,
+                ..o.clone()
+            });
+        }
+    }
+
+    /// TIMESYNC requests, ESTIMATOR_STATUS (no per-source bits: PX4 does
+    /// not say over MAVLink which sources it fuses) and ODOMETRY.
+    fn send_own_streams(&mut self, v: &EkfView, streams: &mut StreamTable, tx: &mut dyn Outbox) {
+        use EstimatorStatusFlags as F;
+        let (boot_us, tol) = (v.boot_us, v.tol_us);
+        if streams.due(id::TIMESYNC, boot_us, tol) {
+            // PX4 stamps requests with its boot clock in ns.
+            tx.send(&common::timesync(0, boot_us as i64 * 1000, 0, 0));
+        }
+        if streams.due(id::ESTIMATOR_STATUS, boot_us, tol) {
+            let flags = F::ESTIMATOR_ATTITUDE
+                | F::ESTIMATOR_VELOCITY_VERT
+                | F::ESTIMATOR_POS_VERT_ABS
+                | if v.aided {
+                    F::ESTIMATOR_VELOCITY_HORIZ
+                        | F::ESTIMATOR_POS_HORIZ_REL
+                        | F::ESTIMATOR_POS_HORIZ_ABS
+                        | F::ESTIMATOR_PRED_POS_HORIZ_REL
+                        | F::ESTIMATOR_PRED_POS_HORIZ_ABS
+                } else {
+                    F::ESTIMATOR_CONST_POS_MODE
+                };
+            let sigma = self.pos_sigma_m as f32;
+            tx.send(&common::estimator_status(
+                boot_us,
+                flags,
+                [0.1, 0.15],
+                sigma,
+                sigma,
+            ));
+        }
+        // ODOMETRY (30 Hz in PX4's onboard mode): its own estimate, or with
+        // MAV_ODOM_LP the echo of the last one received.
+        if self.odom_loopback {
+            if self.echo.is_some()
+                && streams.due(id::ODOMETRY, boot_us, tol)
+                && let Some(e) = self.echo.take()
+            {
+                tx.send(&MavMessage::ODOMETRY(e));
+            }
+        } else if streams.due(id::ODOMETRY, boot_us, tol) {
+            tx.send(&common::odometry(boot_us, v.onboard));
+        }
+    }
+
+    fn reboot(&mut self) {
+        self.echo = None;
+    }
 }
 
 #[cfg(test)]
