@@ -30,8 +30,11 @@
 //!   (`Display`: a table), [`score_csv_with`] + [`ScoreOptions`] for a time
 //!   window (e.g. a GPS outage).
 //! - Lower level: [`Autopilot`] (step the simulation, feed it datagrams),
+//!   [`wire::FlavourBehaviour`] (what a flavour does differently, implemented
+//!   beside its encoders by [`wire::px4::Px4`] and [`wire::ardupilot::ArduPilot`]),
 //!   [`acceptance`] (PX4 / ArduPilot ODOMETRY rules), [`timesync::Px4Timesync`]
-//!   (PX4's offset filter), [`truth::TruthModel`], the sensor models.
+//!   (PX4's offset filter), [`truth::TruthModel`], the sensor models
+//!   ([`sensors::suite::SensorSuite`] samples them all on the IMU's clock).
 //!
 //! # What each flavour sends (defaults; MAV_CMD_SET_MESSAGE_INTERVAL changes them)
 //! - PX4 (HEARTBEAT `MAV_AUTOPILOT_PX4`): HIGHRES_IMU at the IMU rate (200 Hz)
@@ -80,6 +83,7 @@
 pub mod acceptance;
 pub mod autopilot;
 pub mod faults;
+pub mod flavour;
 pub mod geodesy;
 pub mod link;
 pub mod live;
@@ -96,39 +100,8 @@ pub mod vehicle_state;
 pub mod wire;
 
 pub use autopilot::Autopilot;
+pub use flavour::Flavour;
 pub use live::{LinkEndpoint, LiveScore, RunOptions, run_on_endpoint, run_on_link};
 pub use record::{RecordSummary, record, record_to_writers};
 pub use scenario::{Scenario, list_scenarios};
 pub use score::{ScoreOptions, ScoreReport, score_csv, score_csv_with};
-
-use std::fmt;
-use std::str::FromStr;
-
-/// Which autopilot to imitate on the wire.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Flavour {
-    /// PX4: HIGHRES_IMU, boot-time GPS stamps, TIMESYNC requests.
-    Px4,
-    /// ArduPilot: SCALED_IMU / SCALED_IMU2 / RAW_IMU, UNIX-time GPS stamps.
-    ArduPilot,
-}
-
-impl FromStr for Flavour {
-    type Err = anyhow::Error;
-    fn from_str(s: &str) -> anyhow::Result<Flavour> {
-        match s.to_ascii_lowercase().as_str() {
-            "px4" => Ok(Flavour::Px4),
-            "ardupilot" | "apm" | "ardupilotmega" => Ok(Flavour::ArduPilot),
-            _ => anyhow::bail!("unknown flavour `{s}` (use px4 or ardupilot)"),
-        }
-    }
-}
-
-impl fmt::Display for Flavour {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Flavour::Px4 => "px4",
-            Flavour::ArduPilot => "ardupilot",
-        })
-    }
-}
