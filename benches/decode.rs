@@ -13,8 +13,8 @@
 use divan::counter::ItemsCount;
 use mavnav::config::Config;
 use mavnav::fixture::synthetic_stream;
-use mavnav::frame::Deframer;
 use mavnav::pipeline::{Event, Pipeline};
+use mavnav::wire::frame::Deframer;
 
 fn main() {
     divan::main();

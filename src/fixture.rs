@@ -8,7 +8,7 @@
 use mavlink::dialects::common::*;
 use mavlink::{MavHeader, MavlinkVersion};
 
-use crate::frame::encode_frame;
+use crate::wire::frame::encode_frame;
 
 /// UNIX time of boot in the generated tlog, µs (2025-01-01T00:00:00Z).
 pub const BOOT_UNIX_US: u64 = 1_735_689_600_000_000;

@@ -33,6 +33,7 @@ use crate::sample::SensorKind;
 use crate::status_line::StatusLine;
 use crate::timeline::PerKind;
 use crate::timesync::{BootClock, answer};
+use crate::wire::heartbeat::is_autopilot_heartbeat;
 
 /// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, ESTIMATOR_STATUS,
 /// STATUSTEXT, ODOMETRY (the autopilot's: PX4's loopback echo of ours).
@@ -390,10 +391,7 @@ pub async fn run_live(
                     && let Ok(msg) = frame.parse()
                 {
                     match &msg {
-                        MavMessage::HEARTBEAT(h)
-                            if h.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID
-                                && h.mavtype != MavType::MAV_TYPE_GCS =>
-                        {
+                        MavMessage::HEARTBEAT(h) if is_autopilot_heartbeat(&frame) => {
                             if autopilot_sysid.is_none() {
                                 autopilot_sysid = Some(frame.sysid);
                                 info!(sysid = frame.sysid, autopilot = ?h.autopilot, "autopilot found");

@@ -10,10 +10,10 @@ use std::path::Path;
 
 use crate::config::Config;
 use crate::decode::{DecodeStats, Decoded, Decoder, FrameOrigin};
-use crate::frame::{Frame, FrameStats, Record, message_name};
 use crate::sample::{AutopilotEstimate, Sample, SensorKind};
 use crate::timeline::{PerKind, Timeline, TimelineEvent, TimelineStats};
-use crate::tlog::{FileFormat, ReadError, TlogReader};
+use crate::wire::frame::{Frame, FrameStats, Record, message_name};
+use crate::wire::tlog::{FileFormat, ReadError, TlogReader};
 
 /// What the consumer receives, in boot-time order for samples.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,8 +8,8 @@ use std::cell::Cell;
 
 use mavnav::config::Config;
 use mavnav::fixture::synthetic_stream;
-use mavnav::frame::{Deframer, Record};
 use mavnav::pipeline::{Event, Pipeline};
+use mavnav::wire::frame::{Deframer, Record};
 
 struct Counting;
 

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion};
-use mavnav::frame::encode_frame;
+use mavnav::wire::frame::encode_frame;
 
 /// The shared data folder: `$MAVNAV_DATA_DIR` or `../shared/data` from the repo root.
 pub fn data_dir() -> Option<PathBuf> {

@@ -8,8 +8,8 @@ use mavlink::dialects::common::*;
 use mavnav::config::Config;
 use mavnav::decode::clock::GpsTimeSource;
 use mavnav::decode::{DecodeStats, Decoded, Decoder, FrameOrigin, Rejected};
-use mavnav::frame::Frame;
 use mavnav::sample::{AutopilotEstimate, LandedState, Sample, VehicleStateSample};
+use mavnav::wire::frame::Frame;
 use nalgebra::Vector3;
 
 use crate::common::header;

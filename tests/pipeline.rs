@@ -6,10 +6,10 @@ use mavlink::MavlinkVersion;
 use mavlink::dialects::common::*;
 use mavnav::config::Config;
 use mavnav::fixture::synthetic_stream;
-use mavnav::frame::Deframer;
 use mavnav::output::samples_csv::{HEADER, run_decode};
 use mavnav::pipeline::{Event, Pipeline, replay_file};
 use mavnav::sample::{Sample, SensorKind};
+use mavnav::wire::frame::Deframer;
 
 use crate::common::TlogWriter;
 use crate::decode::px4_heartbeat;

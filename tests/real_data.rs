@@ -178,7 +178,7 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
     let mut flags = std::collections::BTreeMap::new();
     let mut max_pos_ratio = 0f32;
     let mut monitor = mavnav::fusion::FusionMonitor::default();
-    mavnav::fusion::scan_ekf_status_reports(&bytes, &mut |sysid, r| {
+    mavnav::wire::ekf_status::scan_ekf_status_reports(&bytes, &mut |sysid, r| {
         assert_eq!(sysid, 1);
         *flags.entry(r.flags).or_insert(0u32) += 1;
         max_pos_ratio = max_pos_ratio.max(r.pos_horiz_variance);
@@ -189,7 +189,7 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
         vec![(0, 2), (0x0a7, 179), (0x33f, 1024), (0x400, 10)]
     );
     assert!((max_pos_ratio - 0.117_175).abs() < 1e-5, "{max_pos_ratio}");
-    let mut d = mavnav::frame::Deframer::tlog(path.display().to_string());
+    let mut d = mavnav::wire::frame::Deframer::tlog(path.display().to_string());
     let mut texts = 0;
     d.push(&bytes, &mut |rec| {
         if let Ok(MavMessage::STATUSTEXT(s)) = rec.frame.parse() {

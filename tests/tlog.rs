@@ -7,8 +7,8 @@ use std::io::Write;
 
 use mavlink::MavlinkVersion;
 use mavlink::dialects::common::*;
-use mavnav::frame::{Deframer, STX_V1, STX_V2, encode_frame};
-use mavnav::tlog::{FileFormat, TlogReader};
+use mavnav::wire::frame::{Deframer, STX_V1, STX_V2, encode_frame};
+use mavnav::wire::tlog::{FileFormat, TlogReader};
 
 use crate::common::header;
 

@@ -44,13 +44,13 @@ use mavlink::dialects::common::*;
 use nalgebra::Vector3;
 
 use crate::config::DecodeConfig;
-use crate::frame::{Frame, message_name};
 use crate::sample::{AutopilotEstimate, LandedState, Sample, VehicleStateSample};
+use crate::wire::frame::{Frame, message_name};
+use crate::wire::heartbeat::is_autopilot_heartbeat;
 use clock::{Clock, GpsTimeSource};
 use imu::IntImu;
 use source::{AttFamily, BaroFamily, ImuFamily, SourceLock};
 use system::SystemFilter;
-pub use system::is_autopilot_heartbeat;
 
 /// The autopilot's component id (its armed flag and land detector are
 /// taken from it alone).

@@ -1,26 +1,15 @@
 //! Which system is the autopilot. `decode.sysid`, or auto-detected from the
-//! first autopilot HEARTBEAT (`autopilot != MAV_AUTOPILOT_INVALID` and
-//! `type != MAV_TYPE_GCS`, read from the raw payload so an enum value newer
-//! than our dialect still works). A sensor message that arrives before any
-//! heartbeat locks its sender provisionally (no data is lost waiting for the
-//! 1 Hz heartbeat); a later autopilot heartbeat from another system takes
-//! over (logged). Frames of other systems are counted and ignored.
+//! first autopilot HEARTBEAT (`crate::wire::heartbeat`). A sensor message
+//! that arrives before any heartbeat locks its sender provisionally (no data
+//! is lost waiting for the 1 Hz heartbeat); a later autopilot heartbeat from
+//! another system takes over (logged). Frames of other systems are counted and ignored.
 
 use mavlink::MessageData;
 use mavlink::dialects::common::{HEARTBEAT_DATA, SYSTEM_TIME_DATA};
 
 use super::{DecodeStats, FrameOrigin, is_decoded};
-use crate::frame::Frame;
-
-const MAV_AUTOPILOT_INVALID: u8 = 8;
-const MAV_TYPE_GCS: u8 = 6;
-
-/// HEARTBEAT from an autopilot? Payload: custom_mode u32, type u8, autopilot u8, …
-pub fn is_autopilot_heartbeat(frame: &Frame) -> bool {
-    let p = frame.payload();
-    let byte = |i: usize| p.get(i).copied().unwrap_or(0); // MAVLink 2 trims trailing zeros
-    frame.msgid == HEARTBEAT_DATA::ID && byte(5) != MAV_AUTOPILOT_INVALID && byte(4) != MAV_TYPE_GCS
-}
+use crate::wire::frame::Frame;
+use crate::wire::heartbeat::is_autopilot_heartbeat;
 
 #[derive(Debug, Clone)]
 pub(super) struct SystemFilter {

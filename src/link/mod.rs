@@ -14,7 +14,7 @@
 //! changes (connected, lost, retrying) are logged once each, not per retry.
 //!
 //! One message outside the common dialect is read too: ArduPilot's
-//! `EKF_STATUS_REPORT` (#193), decoded by `crate::fusion` from the bytes
+//! `EKF_STATUS_REPORT` (#193), decoded by `crate::wire::ekf_status` from the bytes
 //! the deframer skipped, and kept as the latest value
 //! ([`Link::ekf_status_report`]).
 
@@ -32,8 +32,8 @@ use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion};
 use tokio::sync::mpsc;
 
-use crate::frame::{Deframer, Frame, FrameStats, MAX_FRAME_LEN};
-use crate::fusion::{EKF_STATUS_REPORT_ID, EkfStatusReport, scan_ekf_status_reports};
+use crate::wire::ekf_status::{EKF_STATUS_REPORT_ID, EkfStatusReport, scan_ekf_status_reports};
+use crate::wire::frame::{Deframer, Frame, FrameStats, MAX_FRAME_LEN};
 pub use url::{ACCEPTED_FORMS, LinkUrl, LinkUrlError};
 
 /// One received frame and when it arrived (wall clock, UNIX µs; used only to
@@ -415,7 +415,7 @@ mod tests {
             component_id: 1,
             sequence: seq,
         };
-        crate::frame::encode_frame(
+        crate::wire::frame::encode_frame(
             MavlinkVersion::V2,
             h,
             &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
@@ -433,7 +433,10 @@ mod tests {
         p.extend_from_slice(&0x1fu16.to_le_bytes());
         let mut f = vec![0xFD, p.len() as u8, 0, 0, 7, 1, 1, 193, 0, 0];
         f.extend_from_slice(&p);
-        let crc = mavlink::calculate_crc(&f[1..], crate::fusion::EKF_STATUS_REPORT_CRC_EXTRA);
+        let crc = mavlink::calculate_crc(
+            &f[1..],
+            crate::wire::ekf_status::EKF_STATUS_REPORT_CRC_EXTRA,
+        );
         f.extend_from_slice(&crc.to_le_bytes());
         f
     }

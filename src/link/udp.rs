@@ -8,7 +8,7 @@ use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
 use super::{LinkError, LinkUrl, Outgoing, RxSide};
-use crate::decode::is_autopilot_heartbeat;
+use crate::wire::heartbeat::is_autopilot_heartbeat;
 
 const DATAGRAM: usize = 65_536;
 

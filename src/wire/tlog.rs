@@ -10,7 +10,7 @@ use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use crate::frame::{Deframer, FrameStats, Record};
+use crate::wire::frame::{Deframer, FrameStats, Record};
 
 /// How the file is laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
