@@ -9,8 +9,8 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 use crate::config::Config;
+use crate::decode_command::run_decode;
 use crate::link::LinkUrl;
-use crate::output::samples_csv::run_decode;
 
 #[derive(Debug, Parser)]
 #[command(

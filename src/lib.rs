@@ -10,6 +10,7 @@ pub mod allan;
 pub mod cli;
 pub mod config;
 pub mod decode;
+pub mod decode_command;
 pub mod demo;
 pub mod estimator;
 pub mod fixture;

@@ -5,8 +5,9 @@
 use mavlink::MavlinkVersion;
 use mavlink::dialects::common::*;
 use mavnav::config::Config;
+use mavnav::decode_command::run_decode;
 use mavnav::fixture::synthetic_stream;
-use mavnav::output::samples_csv::{HEADER, run_decode};
+use mavnav::output::samples_csv::HEADER;
 use mavnav::pipeline::{Event, Pipeline, replay_file};
 use mavnav::sample::{Sample, SensorKind};
 use mavnav::wire::frame::Deframer;

@@ -152,8 +152,8 @@ fn decoding_a_real_tlog_twice_gives_identical_bytes() {
     let out = tempfile::tempdir().unwrap();
     let cfg = Config::load(Some(Path::new("px4"))).unwrap();
     let (a, b) = (out.path().join("a.csv"), out.path().join("b.csv"));
-    mavnav::output::samples_csv::run_decode(&tlog, &a, &cfg, false).unwrap();
-    mavnav::output::samples_csv::run_decode(&tlog, &b, &cfg, false).unwrap();
+    mavnav::decode_command::run_decode(&tlog, &a, &cfg, false).unwrap();
+    mavnav::decode_command::run_decode(&tlog, &b, &cfg, false).unwrap();
     let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
     assert!(x.len() > 100_000);
     assert_eq!(x, y);

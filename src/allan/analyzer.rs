@@ -2,10 +2,11 @@
 //! sampling clock, gap filling and static check, into the estimator; the
 //! record-length check, fits and report at the end.
 
-use super::{
-    AdevPoint, AllanError, AllanOptions, AllanReport, DEFAULT_MAX_TAU_S, MIN_SPANS_PER_TAU,
-    MIN_TAU_REACHED_S, OverlappingAdev, fit, intake,
+use super::analysis::{
+    AllanError, AllanOptions, AllanReport, DEFAULT_MAX_TAU_S, MIN_SPANS_PER_TAU, MIN_TAU_REACHED_S,
 };
+use super::oadev::{AdevPoint, OverlappingAdev};
+use super::{fit, intake};
 use crate::sample::Sample;
 
 /// Samples used to estimate the rate when it is not given.

@@ -5,7 +5,8 @@
 use std::path::Path;
 use std::sync::mpsc::sync_channel;
 
-use super::{AllanOptions, AllanReport, run_allan};
+use super::analysis::{AllanOptions, AllanReport};
+use super::analyzer::run_allan;
 use crate::config::Config;
 use crate::pipeline::{Event, Summary, replay_file};
 

@@ -4,7 +4,7 @@
 
 use plotters::prelude::*;
 
-use super::AllanReport;
+use super::analysis::AllanReport;
 use super::fit::FLICKER_FLOOR;
 
 const COLORS: [RGBColor; 3] = [
@@ -34,7 +34,7 @@ pub fn render_svg(report: &AllanReport) -> Result<String, String> {
 
 fn draw_group<DB: DrawingBackend>(
     report: &AllanReport,
-    g: &super::Group,
+    g: &super::sensor::Group,
     ch0: usize,
     area: &DrawingArea<DB, plotters::coord::Shift>,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {

@@ -5,7 +5,9 @@
 
 use std::fmt::Write as _;
 
-use super::{AllanReport, AllanSensor, ChannelFit, Term};
+use super::analysis::AllanReport;
+use super::fit::{ChannelFit, Term};
+use super::sensor::AllanSensor;
 use crate::noise::ImuNoise;
 
 /// CSV: `tau_s`, one ADEV column per channel (`gyro_x_radps`, …), `n_clusters`

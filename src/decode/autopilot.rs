@@ -8,7 +8,7 @@ use mavlink::dialects::common::{
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use super::{Rejected, check_range, check_vec};
+use super::check::{Rejected, check_range, check_vec};
 use crate::sample::AutopilotEstimate;
 
 pub fn from_attitude(m: &ATTITUDE_DATA) -> Result<AutopilotEstimate, Rejected> {

@@ -2,8 +2,8 @@
 //! `time_boot_ms` (milliseconds!) → µs, `press_abs` hPa → Pa, `temperature`
 //! cdegC → °C.
 
+use super::check::{Rejected, check_range};
 use super::imu::{PRESSURE_MAX_PA, PRESSURE_MIN_PA, TEMPERATURE_MAX_C, TEMPERATURE_MIN_C};
-use super::{Rejected, check_range};
 use crate::sample::BaroSample;
 
 /// One scaled-pressure message in SI units.

@@ -5,7 +5,7 @@
 //! **not** metres, so they are not used as accuracies. `time_usec` is mapped
 //! by the caller (boot or UNIX, see `clock`).
 
-use super::{Rejected, check_range};
+use super::check::{Rejected, check_range};
 use crate::sample::GpsSample;
 
 /// The fields of either GPS message, unpacked to one shape.

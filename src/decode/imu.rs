@@ -7,7 +7,7 @@
 use mavlink::dialects::common::HIGHRES_IMU_DATA;
 use nalgebra::Vector3;
 
-use super::{Rejected, check_range, check_vec};
+use super::check::{Rejected, check_range, check_vec};
 use crate::sample::{BaroSample, ImuSample, MagSample};
 
 /// Standard gravity, m/s² per g (the "g" of MAVLink's mg).

@@ -30,149 +30,40 @@
 
 pub mod autopilot;
 pub mod baro;
+mod check;
 pub mod clock;
 pub mod gps;
 pub mod imu;
+mod messages;
 mod source;
+mod stats;
 mod system;
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::fmt;
+use std::collections::BTreeSet;
 
-use mavlink::MessageData;
 use mavlink::dialects::common::*;
-use nalgebra::Vector3;
 
 use crate::config::DecodeConfig;
 use crate::sample::{AutopilotEstimate, LandedState, Sample, VehicleStateSample};
 use crate::wire::frame::{Frame, message_name};
 use crate::wire::heartbeat::is_autopilot_heartbeat;
-use clock::{Clock, GpsTimeSource};
+pub use check::Rejected;
+use clock::Clock;
 use imu::IntImu;
+use messages::is_decoded;
 use source::{AttFamily, BaroFamily, ImuFamily, SourceLock};
+pub use stats::{DecodeStats, FrameOrigin};
 use system::SystemFilter;
 
 /// The autopilot's component id (its armed flag and land detector are
 /// taken from it alone).
 const MAV_COMP_ID_AUTOPILOT1: u8 = 1;
 
-/// Why a field made a sample invalid.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub struct Rejected {
-    pub field: &'static str,
-    pub why: &'static str,
-}
-
-impl fmt::Display for Rejected {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} {}", self.field, self.why)
-    }
-}
-
-/// Every component finite and within ±`limit`.
-pub(crate) fn check_vec(field: &'static str, v: &Vector3<f64>, limit: f64) -> Result<(), Rejected> {
-    if !v.iter().all(|x| x.is_finite()) {
-        return Err(Rejected {
-            field,
-            why: "not finite",
-        });
-    }
-    if v.iter().any(|x| x.abs() > limit) {
-        return Err(Rejected {
-            field,
-            why: "out of range",
-        });
-    }
-    Ok(())
-}
-
-/// Finite and within `lo..=hi`.
-pub(crate) fn check_range(field: &'static str, x: f64, lo: f64, hi: f64) -> Result<(), Rejected> {
-    if !x.is_finite() {
-        Err(Rejected {
-            field,
-            why: "not finite",
-        })
-    } else if x < lo || x > hi {
-        Err(Rejected {
-            field,
-            why: "out of range",
-        })
-    } else {
-        Ok(())
-    }
-}
-
 /// What the decoder produces.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Decoded {
     Sample(Sample),
     Autopilot(AutopilotEstimate),
-}
-
-/// Counters, all in deterministic (sorted) order.
-#[derive(Debug, Clone, Default)]
-pub struct DecodeStats {
-    /// Valid frames per message id (all systems), with the message name.
-    pub messages: BTreeMap<u32, (&'static str, u64)>,
-    /// Frames from systems other than the autopilot, per sysid.
-    pub other_systems: BTreeMap<u8, u64>,
-    /// Frames of messages we decode, dropped before any autopilot was seen.
-    pub before_autopilot: u64,
-    /// Frames whose payload did not parse (e.g. an enum value out of range).
-    pub parse_errors: BTreeMap<&'static str, u64>,
-    /// Samples rejected for a bad field: (message, reason) → count.
-    pub rejected: BTreeMap<(&'static str, Rejected), u64>,
-    /// Messages deliberately not used: (message, why) → count.
-    pub ignored: BTreeMap<(&'static str, &'static str), u64>,
-    /// How GPS times were put on the boot clock.
-    pub gps_time: BTreeMap<GpsTimeSource, u64>,
-    pub autopilot_sysid: Option<u8>,
-    /// The IMU message family in use at the end.
-    pub imu_source: Option<&'static str>,
-    pub unix_resyncs: u64,
-}
-
-/// Messages this decoder reads (everything else is only counted).
-pub(crate) fn is_decoded(id: u32) -> bool {
-    matches!(
-        id,
-        HEARTBEAT_DATA::ID
-            | SYSTEM_TIME_DATA::ID
-            | HIGHRES_IMU_DATA::ID
-            | SCALED_IMU_DATA::ID
-            | SCALED_IMU2_DATA::ID
-            | SCALED_IMU3_DATA::ID
-            | RAW_IMU_DATA::ID
-            | SCALED_PRESSURE_DATA::ID
-            | SCALED_PRESSURE2_DATA::ID
-            | SCALED_PRESSURE3_DATA::ID
-            | GPS_RAW_INT_DATA::ID
-            | GPS2_RAW_DATA::ID
-            | ATTITUDE_DATA::ID
-            | ATTITUDE_QUATERNION_DATA::ID
-            | LOCAL_POSITION_NED_DATA::ID
-            | GPS_GLOBAL_ORIGIN_DATA::ID
-            | EXTENDED_SYS_STATE_DATA::ID
-    )
-}
-
-/// Where a frame came from, for log lines.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct FrameOrigin {
-    /// Arrival time (tlog record time or wall clock), UNIX µs.
-    pub arrival_unix_us: Option<u64>,
-    /// Byte offset in the file, when reading one.
-    pub offset: Option<u64>,
-}
-
-impl fmt::Display for FrameOrigin {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.offset {
-            Some(o) => write!(f, "at byte offset {o}"),
-            None => write!(f, "on the link"),
-        }
-    }
 }
 
 /// The stateful decoder. See the module docs.

@@ -7,7 +7,8 @@
 use mavlink::MessageData;
 use mavlink::dialects::common::{HEARTBEAT_DATA, SYSTEM_TIME_DATA};
 
-use super::{DecodeStats, FrameOrigin, is_decoded};
+use super::messages::is_decoded;
+use super::stats::{DecodeStats, FrameOrigin};
 use crate::wire::frame::Frame;
 use crate::wire::heartbeat::is_autopilot_heartbeat;
 

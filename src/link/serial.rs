@@ -10,7 +10,8 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::sync::mpsc::error::TryRecvError;
 
-use super::{Backoff, LinkUrl, Outgoing, RxSide};
+use super::transport::{Backoff, Outgoing, RxSide};
+use super::url::LinkUrl;
 
 /// Read timeout: also the longest an outgoing frame waits.
 const READ_TIMEOUT: Duration = Duration::from_millis(10);

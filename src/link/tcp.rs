@@ -7,7 +7,8 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio::sync::mpsc;
 
-use super::{Backoff, LinkUrl, Outgoing, RxSide};
+use super::transport::{Backoff, Outgoing, RxSide};
+use super::url::LinkUrl;
 
 pub(super) fn spawn(url: &LinkUrl, target: String, rx: RxSide, out: mpsc::Receiver<Outgoing>) {
     tokio::spawn(run(url.to_string(), target, rx, out));

@@ -7,7 +7,8 @@ use std::sync::atomic::Ordering;
 use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
-use super::{LinkError, LinkUrl, Outgoing, RxSide};
+use super::transport::{LinkError, Outgoing, RxSide};
+use super::url::LinkUrl;
 use crate::wire::heartbeat::is_autopilot_heartbeat;
 
 const DATAGRAM: usize = 65_536;

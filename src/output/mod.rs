@@ -1,6 +1,7 @@
 //! Writers of what leaves mavnav: CSV files (decoded samples, estimates) and
 //! the MAVLink messages sent to the autopilot.
 
+pub mod csv_number;
 pub mod estimates_csv;
 pub mod odometry;
 pub mod output_file;

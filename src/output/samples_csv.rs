@@ -1,5 +1,5 @@
-//! `mavnav decode`: the decoded samples as CSV, one row per sample, the
-//! contract between the decoder and everything downstream.
+//! The decoded samples as CSV (what `mavnav decode` writes), one row per
+//! sample, the contract between the decoder and everything downstream.
 //!
 //! Header (exactly): [`HEADER`]. `sensor` is `imu`, `mag`, `baro` or `gps`
 //! (the autopilot's armed flag and landed state are not sensor rows: the
@@ -28,13 +28,7 @@
 
 use std::fmt::Write as _;
 use std::io::Write;
-use std::path::Path;
 
-use anyhow::Context;
-
-use super::output_file;
-use crate::config::Config;
-use crate::pipeline::{Event, Summary, replay_file};
 use crate::sample::Sample;
 
 /// The header line, without the newline.
@@ -150,30 +144,6 @@ pub fn format_row(out: &mut String, s: &Sample) {
         }
     }
     out.push('\n');
-}
-
-/// `mavnav decode FILE --out samples.csv [--raw]`: replay `input` through the
-/// shared pipeline and write every released sample to `out`.
-pub fn run_decode(input: &Path, out: &Path, cfg: &Config, raw: bool) -> anyhow::Result<Summary> {
-    let file = output_file::create_buffered(out)?;
-    let mut csv =
-        SamplesCsv::new(file).with_context(|| format!("cannot write {}", out.display()))?;
-    let mut write_err: Option<std::io::Error> = None;
-    let summary = replay_file(input, cfg, raw, |e| {
-        if let (Event::Sample(s), None) = (e, &write_err)
-            && let Err(err) = csv.write(s)
-        {
-            write_err = Some(err);
-        }
-    })?;
-    if let Some(e) = write_err {
-        return Err(e).with_context(|| format!("cannot write {}", out.display()));
-    }
-    let buffered = csv
-        .finish()
-        .with_context(|| format!("cannot write {}", out.display()))?;
-    output_file::commit_buffered(buffered)?;
-    Ok(summary)
 }
 
 #[cfg(test)]
