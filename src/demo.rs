@@ -6,8 +6,8 @@ use mavnav_sitl::{Flavour, LinkEndpoint, LiveScore, RunOptions, Scenario};
 
 use crate::config::Config;
 use crate::link::LinkUrl;
+use crate::live::status_line::StatusLine;
 use crate::live::{LiveReport, RunLimits, run_live};
-use crate::status_line::StatusLine;
 
 /// Result of a demo run: the mock's score against truth and our report.
 pub struct DemoResult {

@@ -14,7 +14,6 @@ pub mod decode_command;
 pub mod demo;
 pub mod estimator;
 pub mod fixture;
-pub mod fusion;
 pub mod link;
 pub mod live;
 pub mod noise;
@@ -22,9 +21,7 @@ pub mod output;
 pub mod pipeline;
 pub mod replay;
 pub mod sample;
-pub mod status_line;
 #[cfg(test)]
 pub(crate) mod test_rng;
 pub mod timeline;
-pub mod timesync;
 pub mod wire;

@@ -10,8 +10,8 @@ use std::path::Path;
 
 use crate::config::Config;
 use crate::decode::{DecodeStats, Decoded, Decoder, FrameOrigin};
-use crate::sample::{AutopilotEstimate, Sample, SensorKind};
-use crate::timeline::{PerKind, Timeline, TimelineEvent, TimelineStats};
+use crate::sample::{AutopilotEstimate, PerKind, Sample, SensorKind};
+use crate::timeline::{Timeline, TimelineEvent, TimelineStats};
 use crate::wire::frame::{Frame, FrameStats, Record, message_name};
 use crate::wire::tlog::{FileFormat, ReadError, TlogReader};
 

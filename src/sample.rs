@@ -147,6 +147,10 @@ impl SensorKind {
     }
 }
 
+/// Per-kind counters, in [`SensorKind::ALL`] order (indexed by
+/// [`SensorKind::index`]).
+pub type PerKind<T> = [T; SensorKind::COUNT];
+
 /// Any sensor sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sample {

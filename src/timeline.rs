@@ -16,12 +16,10 @@
 
 use std::collections::VecDeque;
 
-use crate::sample::{Sample, SensorKind};
+use crate::sample::{PerKind, Sample, SensorKind};
 
 /// Samples held at most (2 s at ~1 kHz of IMU, plus the slower sensors).
 pub const CAPACITY: usize = 4096;
-/// Per-kind counters, in [`SensorKind::ALL`] order.
-pub type PerKind<T> = [T; SensorKind::COUNT];
 
 /// What comes out, in order.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -50,7 +50,7 @@ fn px4_flavour_full_survey_is_accepted_by_px4_rules_and_accurate() {
     assert_eq!(r.report.odometry_echoes, 0);
     assert_eq!(
         r.report.fusion.fusion,
-        mavnav::fusion::Fusion::Unknown,
+        mavnav::live::autopilot_fusion::Fusion::Unknown,
         "{}",
         r.report.fusion
     );
@@ -285,7 +285,11 @@ fn px4_figure8_frames_and_covariance_over_the_wire() {
     // PX4 names no fused sources over MAVLink: the honest answer is
     // "unknown", with the loopback echo and ESTIMATOR_STATUS as evidence.
     let f = &r.report.fusion;
-    assert_eq!(f.fusion, mavnav::fusion::Fusion::Unknown, "{f}");
+    assert_eq!(
+        f.fusion,
+        mavnav::live::autopilot_fusion::Fusion::Unknown,
+        "{f}"
+    );
     assert!(f.why.contains("echo of ours"), "{f}");
     assert!(f.why.contains("horizontal aiding active"), "{f}");
     assert!(
@@ -305,7 +309,7 @@ fn ardupilot_figure8_frames_and_covariance_over_the_wire() {
     assert_covariance_is_the_filters(&r);
     // EKF3 announced it; EKF_STATUS_REPORT (ardupilotmega, decoded raw) arrived at 1 Hz.
     let f = &r.report.fusion;
-    assert_eq!(f.fusion, mavnav::fusion::Fusion::Yes, "{f}");
+    assert_eq!(f.fusion, mavnav::live::autopilot_fusion::Fusion::Yes, "{f}");
     assert!(f.why.contains("is using external nav data"), "{f}");
     assert!(
         r.report.ekf_status_reports >= 70,
@@ -332,6 +336,6 @@ fn ardupilot_without_usable_estimates_reports_fusion_no() {
         .unwrap();
     println!("{}\n{}", r.score, r.report);
     let f = &r.report.fusion;
-    assert_eq!(f.fusion, mavnav::fusion::Fusion::No, "{f}");
+    assert_eq!(f.fusion, mavnav::live::autopilot_fusion::Fusion::No, "{f}");
     assert!(f.why.contains("EKF_STATUS_REPORT"), "{f}");
 }

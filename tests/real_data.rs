@@ -177,7 +177,7 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
     };
     let mut flags = std::collections::BTreeMap::new();
     let mut max_pos_ratio = 0f32;
-    let mut monitor = mavnav::fusion::FusionMonitor::default();
+    let mut monitor = mavnav::live::autopilot_fusion::FusionMonitor::default();
     mavnav::wire::ekf_status::scan_ekf_status_reports(&bytes, &mut |sysid, r| {
         assert_eq!(sysid, 1);
         *flags.entry(r.flags).or_insert(0u32) += 1;
@@ -200,7 +200,11 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
     assert!(texts > 5);
     let seen = monitor.seen(Some(mavnav::output::odometry::FramePreset::ArduPilot));
     println!("fusion seen: {seen}");
-    assert_eq!(seen.fusion, mavnav::fusion::Fusion::Unknown, "{seen}");
+    assert_eq!(
+        seen.fusion,
+        mavnav::live::autopilot_fusion::Fusion::Unknown,
+        "{seen}"
+    );
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //! (no I/O), so they are unit-tested here and shared by `run` and tests.
 //!
 //! - `time_usec` is the autopilot boot time of the estimate's IMU sample: we
-//!   speak the autopilot's own clock (see `crate::timesync` for how its
+//!   speak the autopilot's own clock (see `crate::live::timesync` for how its
 //!   TIMESYNC mapping converges to identity).
 //! - Frames: PX4 preset `frame_id = MAV_FRAME_LOCAL_NED`; ArduPilot preset
 //!   `MAV_FRAME_LOCAL_FRD` (its handler accepts only LOCAL_FRD with

@@ -1,0 +1,99 @@
+//! `mavnav run`: the live wing, at the top of the crate. Frames from the
+//! link go through the same pipeline and estimator as replay; the estimate
+//! goes back to the autopilot as ODOMETRY (or VISION_*), at `output.rate_hz`
+//! of autopilot time, right after the IMU sample that produced it (lowest
+//! latency, and independent of how fast the autopilot's clock runs — a
+//! simulator may run faster).
+//!
+//! Also: HEARTBEAT at 1 Hz (MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID),
+//! TIMESYNC answers on the autopilot's boot clock ([`timesync`]),
+//! MAV_CMD_SET_MESSAGE_INTERVAL stream requests on connect and after a
+//! reboot with their COMMAND_ACKs counted (`streams`), rate-limited
+//! STATUSTEXT on state changes, the latency from an IMU sample's arrival to
+//! the estimate leaving (p50/p99), whether the autopilot fuses the estimate
+//! ([`autopilot_fusion`]: STATUSTEXT, EKF_STATUS_REPORT, ESTIMATOR_STATUS,
+//! the ODOMETRY echo), and a one-line status once per second
+//! ([`status_line`]).
+//!
+//! [`run_live`] is the loop; `session` holds the run's state and handles
+//! each of its events (setup, tick, frame, the summary at the end),
+//! `sender` builds what goes out, `report` is what a run did.
+
+pub mod autopilot_fusion;
+mod report;
+mod sender;
+mod session;
+pub mod status_line;
+mod streams;
+pub mod timesync;
+
+use std::time::Duration;
+
+use crate::config::Config;
+use crate::link::LinkUrl;
+pub use report::{Latency, LiveReport, SentRecord};
+use session::Session;
+use status_line::StatusLine;
+
+/// Options of one live run beyond the config.
+#[derive(Default)]
+pub struct RunLimits {
+    /// Stop after this long (wall clock).
+    pub duration: Option<Duration>,
+    /// The status line on stderr once per second (redrawn in place on a
+    /// terminal, a line per second otherwise: [`status_line`]).
+    pub status_to_stderr: bool,
+    /// Stop when this becomes `true` (the demo stops with the mock autopilot).
+    pub stop: Option<tokio::sync::watch::Receiver<bool>>,
+    /// Publish the report here once per second (for a combined status line).
+    pub status: Option<tokio::sync::watch::Sender<LiveReport>>,
+    /// Keep a [`SentRecord`] of every estimate sent in `LiveReport::sent_log` (tests).
+    pub record_sent: bool,
+}
+
+/// Run until the link closes or `limits.duration` passes.
+pub async fn run_live(
+    cfg: &Config,
+    url: &LinkUrl,
+    limits: RunLimits,
+) -> anyhow::Result<LiveReport> {
+    let mut s = Session::open(cfg, url, limits.record_sent).await?;
+    let start = s.start();
+    let mut tick = tokio::time::interval(Duration::from_secs(1));
+    let deadline = limits.duration.map(|d| start + d);
+    let mut stop = limits.stop.clone();
+    let mut status_line = limits.status_to_stderr.then(StatusLine::stderr);
+
+    loop {
+        let sleep_until = deadline.unwrap_or(start + Duration::from_secs(u32::MAX as u64));
+        tokio::select! {
+            _ = tokio::time::sleep_until(sleep_until.into()), if deadline.is_some() => break,
+            r = async { stop.as_mut().expect("guarded").changed().await }, if stop.is_some() => {
+                if r.is_err() || *stop.as_ref().expect("guarded").borrow() {
+                    break;
+                }
+            }
+            _ = tick.tick() => {
+                s.tick();
+                if let Some(sl) = status_line.as_mut() {
+                    sl.show(&s.report.status_line());
+                }
+                if let Some(tx) = &limits.status {
+                    // The log stays out of the once-a-second copy.
+                    let log = std::mem::take(&mut s.report.sent_log);
+                    let _ = tx.send(s.report.clone());
+                    s.report.sent_log = log;
+                }
+            }
+            r = s.recv() => {
+                let Some(r) = r else { break };
+                s.on_frame(r);
+            }
+        }
+    }
+    if let Some(sl) = status_line.as_mut() {
+        sl.show(&s.report.status_line());
+        sl.finish();
+    }
+    Ok(s.finish())
+}

@@ -1,0 +1,336 @@
+//! One live run's state and what it does with each event of the loop: the
+//! setup ([`Session::open`]), the once-a-second tick, every received frame
+//! (the messages the loop answers itself, the stream requests, the pipeline
+//! and estimator, the estimate out, a reboot, our STATUSTEXT), and the
+//! summary at the end ([`Session::finish`]).
+
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, MavSeverity};
+use tracing::{info, warn};
+
+use crate::config::Config;
+use crate::estimator::{Estimator, NavMode, ResetReason};
+use crate::link::{Link, LinkUrl, Received};
+use crate::live::autopilot_fusion::FusionMonitor;
+use crate::live::report::{LiveReport, SentRecord};
+use crate::live::sender::{Sender, heartbeat, statustext};
+use crate::live::streams::{set_interval, stream_requests};
+use crate::live::timesync::{BootClock, answer};
+use crate::pipeline::{Event, Pipeline};
+use crate::sample::SensorKind;
+use crate::wire::heartbeat::is_autopilot_heartbeat;
+
+/// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, ESTIMATOR_STATUS,
+/// STATUSTEXT, ODOMETRY (the autopilot's: PX4's loopback echo of ours).
+const LIVE_MSG_IDS: [u32; 8] = [0, 26, 77, 105, 111, 230, 253, 331];
+
+/// A live run in progress.
+pub(super) struct Session<'a> {
+    cfg: &'a Config,
+    link: Link,
+    pipe: Pipeline,
+    est: Estimator,
+    sender: Sender,
+    fusion: FusionMonitor,
+    /// The autopilot's boot clock, from the arrival of its IMU stamps.
+    clock: BootClock,
+    start: Instant,
+    autopilot_sysid: Option<u8>,
+    /// Streams requested since the autopilot was found (or rebooted).
+    requested: bool,
+    last_mode: Option<NavMode>,
+    last_statustext: Option<Instant>,
+    /// What one frame makes us send, and the records of the estimates in it.
+    out: Vec<MavMessage>,
+    out_records: Vec<SentRecord>,
+    record_sent: bool,
+    pub(super) report: LiveReport,
+}
+
+impl<'a> Session<'a> {
+    /// Open the link and set everything up; `record_sent`: keep a
+    /// [`SentRecord`] of every estimate sent.
+    pub(super) async fn open(
+        cfg: &'a Config,
+        url: &LinkUrl,
+        record_sent: bool,
+    ) -> anyhow::Result<Session<'a>> {
+        let o = &cfg.output;
+        let link = Link::open(url, o.sysid, o.compid).await?;
+        info!(url = %url, "link open");
+        let pipe = Pipeline::new(cfg);
+        let est = Estimator::new(&cfg.estimator_options());
+        let sender = Sender::new(cfg);
+        let report = LiveReport {
+            asked_hz: [o.imu_rate_hz, o.baro_rate_hz, o.gps_rate_hz],
+            ..LiveReport::default()
+        };
+        Ok(Session {
+            cfg,
+            link,
+            pipe,
+            est,
+            sender,
+            fusion: FusionMonitor::default(),
+            clock: BootClock::new(5_000_000),
+            start: Instant::now(),
+            autopilot_sysid: None,
+            requested: false,
+            last_mode: None,
+            last_statustext: None,
+            out: Vec::with_capacity(8),
+            out_records: Vec::with_capacity(8),
+            record_sent,
+            report,
+        })
+    }
+
+    /// When the run started (the loop's deadline counts from it).
+    pub(super) fn start(&self) -> Instant {
+        self.start
+    }
+
+    /// The next received frame; `None` when the link has closed.
+    pub(super) async fn recv(&mut self) -> Option<Received> {
+        self.link.recv().await
+    }
+
+    /// Once a second: our HEARTBEAT, and the autopilot's latest answer on
+    /// fusion (logged when it changes).
+    pub(super) fn tick(&mut self) {
+        if self.link.send(&heartbeat()).is_ok() {
+            self.report.heartbeats_sent += 1;
+        }
+        self.poll_ekf_status();
+        let now_seen = self.fusion.seen(self.sender.preset);
+        if now_seen.fusion != self.report.fusion.fusion {
+            info!(fusion = now_seen.fusion.name(), why = %now_seen.why, "fusion by the autopilot");
+        }
+        self.report.fusion = now_seen;
+    }
+
+    /// A new EKF_STATUS_REPORT of the autopilot's, picked up by the link.
+    fn poll_ekf_status(&mut self) {
+        if let (n, Some(seen)) = self.link.ekf_status_report()
+            && n > self.report.ekf_status_reports
+            && Some(seen.sysid) == self.autopilot_sysid
+        {
+            self.report.ekf_status_reports = n;
+            self.fusion.on_ekf_status_report(seen.report);
+        }
+    }
+
+    /// One received frame, start to end.
+    pub(super) fn on_frame(&mut self, r: Received) {
+        self.report.frames_in += 1;
+        let arrival = Instant::now();
+        let local_us = (arrival - self.start).as_micros() as u64;
+        self.on_live_message(&r, local_us);
+        self.request_streams();
+        let reboot = self.ingest(&r);
+        let sent_before = self.report.sent;
+        for m in &self.out {
+            if self.link.send(m).is_ok() {
+                self.report.sent += 1;
+            }
+        }
+        self.report.sent_log.extend_from_slice(&self.out_records);
+        // Latency from the IMU sample to the estimate leaving: the
+        // boot clock now (least-delay mapping) minus the sample's time,
+        // so the reorder wait and the transport are included.
+        if self.report.sent > sent_before
+            && let (Some(e), Some(now)) = (
+                self.report.last_estimate,
+                self.clock
+                    .boot_now_us(local_us + arrival.elapsed().as_micros() as u64),
+            )
+        {
+            self.report
+                .latency
+                .add(Duration::from_micros(now.saturating_sub(e.time_us)));
+        }
+        if reboot {
+            self.fusion.reboot();
+            self.report.reboots += 1;
+            self.clock.reset();
+            self.sender.reboot();
+            self.requested = false; // re-request the streams
+            warn!("autopilot reboot: estimator reset, streams re-requested");
+        }
+        let c = &self.est.counters;
+        self.report.resets = c.resets;
+        self.report.rest_us = c.rest_us;
+        self.report.jumps = c.jumps;
+        self.announce_mode();
+    }
+
+    /// The messages the live loop itself handles (not samples; the
+    /// pipeline decodes those): HEARTBEAT, IMU stamps, TIMESYNC,
+    /// COMMAND_ACK, and what tells whether the autopilot fuses us.
+    fn on_live_message(&mut self, r: &Received, local_us: u64) {
+        let frame = &r.frame;
+        // Not ours echoed by a router: the autopilot's own component.
+        let from_autopilot =
+            Some(frame.sysid) == self.autopilot_sysid && frame.compid != self.cfg.output.compid;
+        if !LIVE_MSG_IDS.contains(&frame.msgid) {
+            return;
+        }
+        let Ok(msg) = frame.parse() else { return };
+        match &msg {
+            MavMessage::HEARTBEAT(h) if is_autopilot_heartbeat(frame) => {
+                if self.autopilot_sysid.is_none() {
+                    self.autopilot_sysid = Some(frame.sysid);
+                    info!(sysid = frame.sysid, autopilot = ?h.autopilot, "autopilot found");
+                }
+                self.sender.on_autopilot_heartbeat(h.autopilot);
+            }
+            // The boot clock is observed at *arrival* (before the
+            // reorder buffer), from the autopilot's IMU stamps.
+            MavMessage::HIGHRES_IMU(m) if Some(frame.sysid) == self.autopilot_sysid => {
+                self.clock.observe(local_us, m.time_usec);
+            }
+            MavMessage::SCALED_IMU(m) if Some(frame.sysid) == self.autopilot_sysid => {
+                self.clock.observe(local_us, m.time_boot_ms as u64 * 1000);
+            }
+            MavMessage::TIMESYNC(t) => {
+                if let Some(now) = self.clock.boot_now_us(local_us)
+                    && let Some(a) = answer(t, now)
+                    && self.link.send(&MavMessage::TIMESYNC(a)).is_ok()
+                {
+                    self.report.timesync_answers += 1;
+                }
+            }
+            MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                if a.result == MavResult::MAV_RESULT_ACCEPTED {
+                    self.report.acks_accepted += 1;
+                } else {
+                    self.report.acks_rejected += 1;
+                    warn!(result = ?a.result, "the autopilot refused a stream request");
+                }
+            }
+            MavMessage::STATUSTEXT(s) if from_autopilot => {
+                self.fusion
+                    .on_statustext(s.text.to_str().unwrap_or_default());
+            }
+            MavMessage::ESTIMATOR_STATUS(s) if from_autopilot => self.fusion.on_estimator_status(s),
+            MavMessage::ODOMETRY(od) if from_autopilot => self.fusion.on_autopilot_odometry(od),
+            _ => {}
+        }
+    }
+
+    /// Once the autopilot and its kind are known (again after a reboot).
+    fn request_streams(&mut self) {
+        if !self.requested
+            && self.cfg.output.request_streams
+            && let (Some(target), Some(preset)) = (self.autopilot_sysid, self.sender.preset)
+        {
+            for (id, rate) in stream_requests(self.cfg, preset) {
+                if self.link.send(&set_interval(target, id, rate)).is_ok() {
+                    self.report.stream_requests += 1;
+                }
+            }
+            self.requested = true;
+        }
+    }
+
+    /// The frame through the pipeline and estimator; the estimates due go
+    /// to `out`. True when the autopilot rebooted.
+    fn ingest(&mut self, r: &Received) -> bool {
+        let Session {
+            pipe,
+            est,
+            sender,
+            fusion,
+            out,
+            out_records,
+            record_sent,
+            report,
+            ..
+        } = self;
+        out.clear();
+        out_records.clear();
+        let mut reboot = false;
+        pipe.push_frame(
+            Some(r.arrival_unix_us),
+            &r.frame,
+            &mut |ev: &Event| match ev {
+                Event::Sample(s) => {
+                    let k = s.kind().index();
+                    report.samples[k] += 1;
+                    report.span_count[k] += 1;
+                    let t = s.time_us();
+                    report.span_us[k] = Some(match report.span_us[k] {
+                        Some((a, b)) if t >= a => (a, b.max(t)),
+                        _ => (t, t),
+                    });
+                    if let Some(e) = est.process(s) {
+                        report.estimates += 1;
+                        report.mode = Some(e.mode);
+                        if sender.send(&e, fusion, out) && *record_sent {
+                            out_records.push(SentRecord::of(&e));
+                        }
+                        report.last_estimate = Some(e);
+                    }
+                }
+                Event::Reboot { .. } => {
+                    // Estimates from the samples flushed just before the
+                    // reboot carry the old boot clock: sending one would make
+                    // the rebooted autopilot reject every newer-but-smaller stamp.
+                    out.clear();
+                    out_records.clear();
+                    reboot = true;
+                    report.span_us = [None; SensorKind::COUNT];
+                    report.span_count = [0; SensorKind::COUNT];
+                    est.reset(ResetReason::AutopilotReboot);
+                }
+                Event::Autopilot(_) => {}
+            },
+        );
+        reboot
+    }
+
+    /// A STATUSTEXT of ours when the mode changes (at most one per 2 s).
+    fn announce_mode(&mut self) {
+        let mode = self.est.mode();
+        if self.cfg.output.statustext && self.last_mode != Some(mode) {
+            let quiet = self
+                .last_statustext
+                .is_some_and(|t| t.elapsed() < Duration::from_secs(2));
+            if !quiet && mode != NavMode::Waiting {
+                let sev = if mode == NavMode::DeadReckoning {
+                    MavSeverity::MAV_SEVERITY_WARNING
+                } else {
+                    MavSeverity::MAV_SEVERITY_INFO
+                };
+                let _ = self
+                    .link
+                    .send(&statustext(sev, &format!("mavnav: {}", mode.name())));
+                self.last_statustext = Some(Instant::now());
+            }
+            self.last_mode = Some(mode);
+            self.report.modes_seen[mode as usize] = true;
+        }
+    }
+
+    /// The summary at the end: the last word on fusion, the aiding
+    /// sources, resets and rest.
+    pub(super) fn finish(mut self) -> LiveReport {
+        self.report.autopilot = self.sender.preset;
+        self.poll_ekf_status();
+        let Session {
+            est,
+            sender,
+            fusion,
+            mut report,
+            ..
+        } = self;
+        report.fusion = fusion.seen(sender.preset);
+        report.odometry_echoes = fusion.echoes();
+        report.aid = est.aid_status();
+        report.gps_resets = est.gps_resets();
+        report.baro_resets = est.baro_resets();
+        report.rest = crate::replay::rest_line(&est.counters);
+        report
+    }
+}
