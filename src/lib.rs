@@ -1,10 +1,25 @@
 //! mavnav: hybrid inertial navigation for a drone's companion computer.
 //!
-//! Data flows one way through the modules:
-//! bytes (`link`, `tlog`) → MAVLink frames (`frame`) → typed SI samples
-//! (`decode`, [`sample`]) → time-ordered buffer (`timeline`) → estimator
-//! (`estimator`, which knows nothing of MAVLink) → estimate → outgoing MAVLink
-//! or CSV (`output`). `pipeline` is the one path shared by live runs and replay.
+//! The modules form layers in the order data flows, each importing only
+//! layers below it (`python3 ../shared/tools/layers.py src` checks):
+//! - the MAVLink byte level: [`wire`] (frames, tlog files, the
+//!   EKF_STATUS_REPORT parser, which sender is an autopilot), and the typed
+//!   SI samples of [`sample`];
+//! - frames → samples ([`decode`]), the time-ordered buffer ([`timeline`]),
+//!   the estimator ([`estimator`], which knows nothing of MAVLink);
+//! - what leaves mavnav: CSV files and the estimate's MAVLink messages
+//!   ([`output`]); the configuration ([`config`]);
+//! - [`pipeline`]: frame → decoder → timeline → ordered events, the one
+//!   path shared by live runs and replay;
+//! - the file commands ([`replay`], [`decode_command`], [`allan`]) and the
+//!   transports ([`link`]: bytes in and out, below the live wing);
+//! - the live wing ([`live`]: the loop, the autopilot-fusion monitor,
+//!   timesync, stream requests, the sender, the status line);
+//! - [`demo`] (the mock autopilot and the live loop on loopback) and
+//!   [`cli`].
+//!
+//! Beside them: [`noise`] (noise terms from error figures) and [`fixture`]
+//! (a synthetic stream for tests and benchmarks).
 
 pub mod allan;
 pub mod cli;
