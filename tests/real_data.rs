@@ -152,8 +152,8 @@ fn decoding_a_real_tlog_twice_gives_identical_bytes() {
     let out = tempfile::tempdir().unwrap();
     let cfg = Config::load(Some(Path::new("px4"))).unwrap();
     let (a, b) = (out.path().join("a.csv"), out.path().join("b.csv"));
-    mavnav::output::samples_csv::run_decode(&tlog, &a, &cfg, false).unwrap();
-    mavnav::output::samples_csv::run_decode(&tlog, &b, &cfg, false).unwrap();
+    mavnav::decode_command::run_decode(&tlog, &a, &cfg, false).unwrap();
+    mavnav::decode_command::run_decode(&tlog, &b, &cfg, false).unwrap();
     let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
     assert!(x.len() > 100_000);
     assert_eq!(x, y);
@@ -177,8 +177,8 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
     };
     let mut flags = std::collections::BTreeMap::new();
     let mut max_pos_ratio = 0f32;
-    let mut monitor = mavnav::fusion::FusionMonitor::default();
-    mavnav::fusion::scan_ekf_status_reports(&bytes, &mut |sysid, r| {
+    let mut monitor = mavnav::live::autopilot_fusion::FusionMonitor::default();
+    mavnav::wire::ekf_status::scan_ekf_status_reports(&bytes, &mut |sysid, r| {
         assert_eq!(sysid, 1);
         *flags.entry(r.flags).or_insert(0u32) += 1;
         max_pos_ratio = max_pos_ratio.max(r.pos_horiz_variance);
@@ -189,7 +189,7 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
         vec![(0, 2), (0x0a7, 179), (0x33f, 1024), (0x400, 10)]
     );
     assert!((max_pos_ratio - 0.117_175).abs() < 1e-5, "{max_pos_ratio}");
-    let mut d = mavnav::frame::Deframer::tlog(path.display().to_string());
+    let mut d = mavnav::wire::frame::Deframer::tlog(path.display().to_string());
     let mut texts = 0;
     d.push(&bytes, &mut |rec| {
         if let Ok(MavMessage::STATUSTEXT(s)) = rec.frame.parse() {
@@ -200,7 +200,11 @@ fn ardupilot_sitl_ekf_status_reports_match_pymavlink() {
     assert!(texts > 5);
     let seen = monitor.seen(Some(mavnav::output::odometry::FramePreset::ArduPilot));
     println!("fusion seen: {seen}");
-    assert_eq!(seen.fusion, mavnav::fusion::Fusion::Unknown, "{seen}");
+    assert_eq!(
+        seen.fusion,
+        mavnav::live::autopilot_fusion::Fusion::Unknown,
+        "{seen}"
+    );
 }
 
 #[test]

@@ -7,8 +7,9 @@ use std::sync::atomic::Ordering;
 use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
-use super::{LinkError, LinkUrl, Outgoing, RxSide};
-use crate::decode::is_autopilot_heartbeat;
+use super::transport::{LinkError, Outgoing, RxSide};
+use super::url::LinkUrl;
+use crate::wire::heartbeat::is_autopilot_heartbeat;
 
 const DATAGRAM: usize = 65_536;
 
