@@ -28,3 +28,4 @@ pub(crate) mod test_rng;
 pub mod timeline;
 pub mod timesync;
 pub mod tlog;
+pub mod validate;

@@ -22,12 +22,12 @@ use mavlink::dialects::common::{
 use tracing::{info, warn};
 
 use crate::config::Config;
+use crate::decode::options::ImuSource;
 use crate::estimator::{Estimate, Estimator, NavMode, ResetReason};
 use crate::fusion::{FusionMonitor, FusionSeen};
 use crate::link::{Link, LinkUrl};
-use crate::output::odometry::{
-    FramePreset, OutputMode, estimator_type, odometry, vision_position, vision_speed,
-};
+use crate::output::odometry::{FramePreset, OutputMode, odometry, vision_position, vision_speed};
+use crate::output::options::{Autopilot, OutputMessage};
 use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
 use crate::status_line::StatusLine;
@@ -219,7 +219,7 @@ pub struct RunLimits {
 }
 
 struct Sender {
-    preset_cfg: String,
+    preset_cfg: Autopilot,
     preset: Option<FramePreset>,
     mode: OutputMode,
     est_type: mavlink::dialects::common::MavEstimatorType,
@@ -231,9 +231,9 @@ struct Sender {
 fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f64)> {
     let o = &cfg.output;
     let mut v = Vec::new();
-    let imu_id = match (cfg.decode.imu_source.as_str(), preset) {
-        ("highres_imu", _) | ("auto", FramePreset::Px4) => 105,
-        ("raw_imu", _) => 27,
+    let imu_id = match (cfg.decode.imu_source, preset) {
+        (ImuSource::HighresImu, _) | (ImuSource::Auto, FramePreset::Px4) => 105,
+        (ImuSource::RawImu, _) => 27,
         _ => 26,
     };
     v.push((imu_id, o.imu_rate_hz));
@@ -303,16 +303,11 @@ pub async fn run_live(
     let mut pipe = Pipeline::new(cfg);
     let mut est = Estimator::new(&cfg.estimator_options());
     let mut sender = Sender {
-        preset_cfg: o.autopilot.clone(),
-        preset: match o.autopilot.as_str() {
-            "px4" => Some(FramePreset::Px4),
-            "ardupilot" => Some(FramePreset::ArduPilot),
-            _ => None,
-        },
-        mode: OutputMode::parse(&o.mode).unwrap_or(OutputMode::Full),
-        est_type: estimator_type(&o.estimator_type)
-            .unwrap_or(mavlink::dialects::common::MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO),
-        vision: o.message == "vision",
+        preset_cfg: o.autopilot,
+        preset: o.autopilot.preset(),
+        mode: o.mode,
+        est_type: o.estimator_type.mav(),
+        vision: o.message == OutputMessage::Vision,
         period_us: (1e6 / o.rate_hz) as u64,
         last_sent_us: None,
     };
@@ -398,7 +393,7 @@ pub async fn run_live(
                                 autopilot_sysid = Some(frame.sysid);
                                 info!(sysid = frame.sysid, autopilot = ?h.autopilot, "autopilot found");
                             }
-                            if sender.preset_cfg == "auto" && sender.preset.is_none() {
+                            if sender.preset_cfg == Autopilot::Auto && sender.preset.is_none() {
                                 sender.preset = Some(if h.autopilot == MavAutopilot::MAV_AUTOPILOT_PX4 {
                                     FramePreset::Px4
                                 } else {

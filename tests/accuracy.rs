@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use mavnav::config::Config;
+use mavnav::estimator::options::GpsSpeed;
 use mavnav::replay::{ReplayReport, run_replay};
 use mavnav_sitl::faults::Fault;
 use mavnav_sitl::{Flavour, Scenario, ScoreOptions, ScoreReport, record, score_csv_with};
@@ -213,7 +214,7 @@ fn reanchoring_keeps_the_estimate_continuous_and_accurate() {
     let rec = recorded(&Scenario::load("cruise").unwrap(), Flavour::Px4);
     let score = |reanchor_m: f64, name: &str| {
         let mut cfg = Config::embedded_default();
-        cfg.filter.reanchor_distance_m = reanchor_m;
+        cfg.estimator.filter.reanchor_distance_m = reanchor_m;
         let (r, _, est) = rec.replay_and_score(&cfg, name);
         (r, std::fs::read_to_string(est).unwrap())
     };
@@ -272,20 +273,20 @@ fn a_3d_gps_speed_is_detected_and_read_as_such() {
     let mut sc = Scenario::load("survey").unwrap();
     sc.gps.speed_3d = true;
     let rec = recorded(&sc, Flavour::Px4);
-    let score = |speed: &str, name: &str| {
+    let score = |speed: GpsSpeed, name: &str| {
         let mut cfg = Config::embedded_default();
-        cfg.gps.speed = speed.to_string();
+        cfg.estimator.gps.speed = speed;
         let (r, rep, _) = rec.replay_and_score(&cfg, name);
-        println!("gps.speed = {speed} ({}):\n{r}", rep.gps_speed);
+        println!("gps.speed = {speed:?} ({}):\n{r}", rep.gps_speed);
         (r, rep.gps_speed)
     };
-    let (auto, meaning) = score("auto", "auto.csv");
+    let (auto, meaning) = score(GpsSpeed::Auto, "auto.csv");
     assert!(meaning.starts_with("3-D speed"), "{meaning}");
     assert!(meaning.contains("detected at"), "{meaning}");
     assert!(auto.vel_rms_mps <= 0.1, "vel {}", auto.vel_rms_mps);
     assert!(auto.pos_h_rms_m <= 1.0, "hpos {}", auto.pos_h_rms_m);
     assert!(auto.tilt_rms_deg <= 0.3, "tilt {}", auto.tilt_rms_deg);
-    let (forced, meaning) = score("horizontal", "horizontal.csv");
+    let (forced, meaning) = score(GpsSpeed::Horizontal, "horizontal.csv");
     assert!(meaning.contains("configured"), "{meaning}");
     assert!(
         forced.vel_rms_mps > 2.0 * auto.vel_rms_mps,
@@ -311,7 +312,7 @@ fn the_take_off_ground_effect_on_the_baro_is_absorbed() {
     let rec = recorded(&sc, Flavour::Px4);
     let score = |std_m: f64, name: &str| {
         let mut cfg = Config::embedded_default();
-        cfg.baro.ground_effect_std_m = std_m;
+        cfg.estimator.baro.ground_effect_std_m = std_m;
         let (r, rep, _) = rec.replay_and_score(&cfg, name);
         let baro = *rep.aid.iter().find(|a| a.name == "baro").unwrap();
         println!(
@@ -321,7 +322,10 @@ fn the_take_off_ground_effect_on_the_baro_is_absorbed() {
         (r, baro)
     };
     let (on, baro_on) = score(
-        Config::embedded_default().baro.ground_effect_std_m,
+        Config::embedded_default()
+            .estimator
+            .baro
+            .ground_effect_std_m,
         "on.csv",
     );
     let (off, baro_off) = score(0.0, "off.csv");
@@ -390,7 +394,7 @@ fn a_baro_step_rejected_for_reset_after_s_resets_the_baro_bias_and_is_counted() 
     assert!(rep.to_string().contains("baro resets         1"), "{rep}");
     assert!(with.vel_vert_rms_mps <= 0.015, "{with}");
     let mut never = Config::embedded_default();
-    never.baro.reset_after_s = 600.0;
+    never.estimator.baro.reset_after_s = 600.0;
     let (without, rep, _) = rec.replay_and_score(&never, "without.csv");
     println!("without the reset:\n{without}");
     assert_eq!(rep.baro_resets, 0);
@@ -414,7 +418,7 @@ fn without_gps_the_loose_inclinometer_stays_out_of_banked_turns() {
     // 0.50°.
     let rec = recorded(&Scenario::load("cruise").unwrap(), Flavour::Px4);
     let mut cfg = Config::embedded_default();
-    cfg.gps.enabled = false;
+    cfg.estimator.gps.enabled = false;
     let (r, rep, _) = rec.replay_and_score(&cfg, "est.csv");
     println!("{rep}\n{r}");
     let aid = |name: &str| *rep.aid.iter().find(|a| a.name == name).unwrap();

@@ -270,7 +270,7 @@ fn imu_lag_predicts_the_output_forward_by_rate_times_lag() {
     }
     let last_yaw = |lag_ms: f64| {
         let mut cfg = Config::embedded_default();
-        cfg.imu.lag_ms = lag_ms;
+        cfg.estimator.imu.lag_ms = lag_ms;
         let mut est = Estimator::new(&cfg.estimator_options());
         let mut last = None;
         for s in &samples {

@@ -4,6 +4,7 @@
 
 use mavnav::config::Config;
 use mavnav::demo::run_demo;
+use mavnav::output::options::OutputMode;
 use mavnav_sitl::{Flavour, Scenario};
 
 fn runtime() -> tokio::runtime::Runtime {
@@ -326,7 +327,7 @@ fn ardupilot_without_usable_estimates_reports_fusion_no() {
         end_s: 60.0,
     }];
     let mut cfg = Config::embedded_default();
-    cfg.output.mode = "attitude".into();
+    cfg.output.mode = OutputMode::Attitude;
     let r = runtime()
         .block_on(run_demo(&cfg, &sc, Flavour::ArduPilot, 10.0, None, false))
         .unwrap();

@@ -33,6 +33,7 @@ pub mod baro;
 pub mod clock;
 pub mod gps;
 pub mod imu;
+pub mod options;
 mod source;
 mod system;
 
@@ -43,11 +44,11 @@ use mavlink::MessageData;
 use mavlink::dialects::common::*;
 use nalgebra::Vector3;
 
-use crate::config::DecodeConfig;
 use crate::frame::{Frame, message_name};
 use crate::sample::{AutopilotEstimate, LandedState, Sample, VehicleStateSample};
 use clock::{Clock, GpsTimeSource};
 use imu::IntImu;
+use options::{BaroSource, DecodeOptions, ImuSource};
 use source::{AttFamily, BaroFamily, ImuFamily, SourceLock};
 use system::SystemFilter;
 pub use system::is_autopilot_heartbeat;
@@ -177,7 +178,7 @@ impl fmt::Display for FrameOrigin {
 
 /// The stateful decoder. See the module docs.
 pub struct Decoder {
-    cfg: DecodeConfig,
+    cfg: DecodeOptions,
     system: SystemFilter,
     clock: Clock,
     imu_lock: SourceLock<ImuFamily>,
@@ -192,17 +193,17 @@ pub struct Decoder {
 }
 
 impl Decoder {
-    pub fn new(cfg: &DecodeConfig) -> Decoder {
-        let imu_fixed = match cfg.imu_source.as_str() {
-            "highres_imu" => Some(ImuFamily::Highres),
-            "scaled_imu" => Some(ImuFamily::Scaled),
-            "raw_imu" => Some(ImuFamily::Raw),
-            _ => None,
+    pub fn new(cfg: &DecodeOptions) -> Decoder {
+        let imu_fixed = match cfg.imu_source {
+            ImuSource::HighresImu => Some(ImuFamily::Highres),
+            ImuSource::ScaledImu => Some(ImuFamily::Scaled),
+            ImuSource::RawImu => Some(ImuFamily::Raw),
+            ImuSource::Auto => None,
         };
-        let baro_fixed = match cfg.baro_source.as_str() {
-            "highres_imu" => Some(BaroFamily::Highres),
-            "scaled_pressure" => Some(BaroFamily::Scaled),
-            _ => None,
+        let baro_fixed = match cfg.baro_source {
+            BaroSource::HighresImu => Some(BaroFamily::Highres),
+            BaroSource::ScaledPressure => Some(BaroFamily::Scaled),
+            BaroSource::Auto => None,
         };
         Decoder {
             cfg: cfg.clone(),

@@ -255,7 +255,7 @@ mod tests {
     use super::*;
 
     fn det() -> Airborne {
-        let z = crate::config::Config::embedded_default().zupt;
+        let z = crate::config::Config::embedded_default().estimator.zupt;
         Airborne::new(&z)
     }
 

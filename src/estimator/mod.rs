@@ -56,7 +56,7 @@ use self::airborne::Airborne;
 use self::core::Core;
 use self::earth::{Geodetic, LocalFrame};
 use self::magfield::{EarthField, parse_date, wmm_field};
-use self::predict::{Discretization, ProcessNoise};
+use self::predict::ProcessNoise;
 use self::rest::{RestDetector, RestThresholds, RestVeto, WindowStats};
 use self::state::{
     ATT, BA, BBARO, BG, Cov, GPS_ERR, MAG_B, MAG_N, N, Nominal, POS, STATE_NAMES, StateMask, VEL,
@@ -1306,11 +1306,7 @@ fn new_core(o: &EstimatorOptions, mask: StateMask) -> Core {
             _ => 0.0,
         };
     }
-    let disc = if f.discretization == "exact" {
-        Discretization::Exact
-    } else {
-        Discretization::FirstOrder
-    };
+    let disc = f.discretization;
     let mut core = Core::new(
         process_noise(o),
         disc,
@@ -1348,7 +1344,7 @@ mod tests {
     fn baro_step_at_rest(step_m: f64, step_s: f64) -> (u64, u8, f64) {
         let mut cfg = crate::config::Config::embedded_default();
         // No rotor-wash noise: the baro at its own 0.5 m σ while at rest.
-        cfg.baro.ground_effect_std_m = 0.0;
+        cfg.estimator.baro.ground_effect_std_m = 0.0;
         let mut est = Estimator::new(&cfg.estimator_options());
         let p0 = 95_000.0;
         // ISA near 95 kPa: dh/dp = −1 / (ρ g), ρ ≈ 1.14 kg/m³.

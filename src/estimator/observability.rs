@@ -19,7 +19,7 @@ use super::aid::gps::{gps_position_measurement, gps_velocity_measurement};
 use super::aid::mag::{mag_3d_measurement, mag_heading_measurement};
 use super::aid::tilt::tilt_measurement;
 use super::aid::zero_velocity::{zero_rate_measurement, zero_velocity_measurement};
-use super::options::EstimatorOptions;
+use super::options::{EstimatorOptions, MagFusion};
 use super::predict::{CovAccumulator, core_a};
 use super::state::{BA, BBARO, CORE, GPS_ERR, MAG_B, MAG_N, N, Nominal, STATE_NAMES};
 use super::{StartStd, initial_std};
@@ -186,7 +186,7 @@ pub fn analyze_configured(o: &EstimatorOptions, condition: Condition) -> Configu
         keep.retain(|i| !(MAG_B..MAG_B + 3).contains(i));
     }
     // Heading-only fusion never estimates the earth field or the body bias.
-    let heading_only = o.mag.fusion == "heading";
+    let heading_only = o.mag.fusion == MagFusion::Heading;
     if !o.mag.enabled || heading_only {
         keep.retain(|i| !(MAG_N..MAG_B + 3).contains(i));
     }
@@ -339,10 +339,10 @@ mod tests {
     use super::*;
     use crate::estimator::state::{BG, POS, VEL};
 
-    fn options(edit: impl FnOnce(&mut crate::config::Config)) -> EstimatorOptions {
-        let mut c = crate::config::Config::embedded_default();
-        edit(&mut c);
-        c.estimator_options()
+    fn options(edit: impl FnOnce(&mut EstimatorOptions)) -> EstimatorOptions {
+        let mut o = crate::config::Config::embedded_default().estimator;
+        edit(&mut o);
+        o
     }
 
     #[test]
@@ -440,7 +440,7 @@ mod tests {
 
     #[test]
     fn heading_only_fusion_is_analysed_with_its_own_model() {
-        let o = options(|c| c.mag.fusion = "heading".into());
+        let o = options(|c| c.mag.fusion = MagFusion::Heading);
         let r = analyze_configured(&o, Condition::InMotion);
         // No earth-field or body-bias states (never estimated that way) …
         assert!(!r.analysed_states.iter().any(|n| n.starts_with("mag_")));

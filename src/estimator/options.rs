@@ -12,6 +12,43 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use super::predict::Discretization;
+use crate::validate::{RangeError, Validator};
+
+/// What GPS_RAW_INT `vel` is (`gps.speed`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GpsSpeed {
+    /// Decided from climbs and descents (see `aid::gps_speed`).
+    Auto,
+    /// Ground speed, as MAVLink defines it.
+    Horizontal,
+    /// |v_NED|: PX4 with a DroneCAN GNSS.
+    #[serde(rename = "3d")]
+    ThreeD,
+}
+
+/// How the magnetometer is fused (`mag.fusion`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MagFusion {
+    /// 3-axis while the field looks like the model, heading-only when disturbed.
+    Auto,
+    #[serde(rename = "3d")]
+    ThreeD,
+    Heading,
+}
+
+/// Where the declination comes from (`mag.declination_source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeclinationSource {
+    /// The embedded World Magnetic Model at the current position.
+    Wmm,
+    /// `mag.declination_deg`.
+    Config,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ImuOptions {
@@ -79,10 +116,8 @@ pub struct GpsOptions {
     pub reset_after_s: f64,
     /// No fused fix for this long → dead reckoning, s.
     pub timeout_s: f64,
-    /// What GPS_RAW_INT `vel` is: "horizontal" (ground speed, as MAVLink
-    /// defines it), "3d" (|v_NED|: PX4 with a DroneCAN GNSS), or "auto"
-    /// (decided from climbs and descents; see `aid::gps`).
-    pub speed: String,
+    /// What GPS_RAW_INT `vel` is.
+    pub speed: GpsSpeed,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -121,16 +156,12 @@ pub struct BaroOptions {
 #[serde(deny_unknown_fields)]
 pub struct MagOptions {
     pub enabled: bool,
-    /// "auto" (3-axis while the field looks like the model, heading-only when
-    /// disturbed), "3d", or "heading".
-    pub fusion: String,
+    pub fusion: MagFusion,
     /// Per-axis noise, 1σ, gauss.
     pub noise_gauss: f64,
     /// Heading noise for heading-only fusion, 1σ, degrees.
     pub heading_noise_deg: f64,
-    /// "wmm": declination from the embedded World Magnetic Model at the
-    /// current position; "config": use `declination_deg`.
-    pub declination_source: String,
+    pub declination_source: DeclinationSource,
     pub declination_deg: f64,
     /// Date at which the WMM is evaluated, YYYY-MM-DD.
     pub model_date: String,
@@ -222,8 +253,8 @@ pub struct AlignOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FilterOptions {
-    /// "first_order" (F = I + AΔt, Q = QcΔt) or "exact" (F = e^{AΔt}, Q by Van Loan).
-    pub discretization: String,
+    /// `first_order` (F = I + AΔt, Q = QcΔt) or `exact` (F = e^{AΔt}, Q by Van Loan).
+    pub discretization: Discretization,
     /// IMU samples are accumulated for at least this long before the
     /// covariance is propagated, ms (0 = every sample). The nominal state is
     /// integrated on every sample regardless.
@@ -253,4 +284,263 @@ pub struct EstimatorOptions {
     pub tilt: TiltOptions,
     pub align: AlignOptions,
     pub filter: FilterOptions,
+}
+
+impl ImuOptions {
+    /// The ranges of the `[imu]` keys.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let v = Validator::new("imu");
+        v.float("gyro_noise_density", self.gyro_noise_density, 1e-7, 1.0)?;
+        v.float("accel_noise_density", self.accel_noise_density, 1e-6, 10.0)?;
+        v.float(
+            "gyro_bias_random_walk",
+            self.gyro_bias_random_walk,
+            0.0,
+            0.1,
+        )?;
+        v.float(
+            "accel_bias_random_walk",
+            self.accel_bias_random_walk,
+            0.0,
+            1.0,
+        )?;
+        v.float(
+            "gyro_turn_on_bias_max",
+            self.gyro_turn_on_bias_max,
+            1e-5,
+            1.0,
+        )?;
+        v.float(
+            "accel_turn_on_bias_max",
+            self.accel_turn_on_bias_max,
+            1e-4,
+            5.0,
+        )?;
+        v.float("lag_ms", self.lag_ms, 0.0, 200.0)?;
+        v.float(
+            "vibration_time_constant_s",
+            self.vibration_time_constant_s,
+            0.1,
+            600.0,
+        )?;
+        Ok(())
+    }
+}
+
+impl GpsOptions {
+    /// The ranges of the `[gps]` keys.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let v = Validator::new("gps");
+        v.float("delay_ms", self.delay_ms, 0.0, 1000.0)?;
+        v.int("min_fix_type", self.min_fix_type as i64, 2, 6)?;
+        v.int("min_satellites", self.min_satellites as i64, 0, 40)?;
+        v.float("max_h_acc_m", self.max_h_acc_m, 0.01, 1000.0)?;
+        v.float("good_time_s", self.good_time_s, 0.0, 60.0)?;
+        v.float("default_h_acc_m", self.default_h_acc_m, 0.01, 100.0)?;
+        v.float("default_v_acc_m", self.default_v_acc_m, 0.01, 100.0)?;
+        v.float("default_vel_acc_mps", self.default_vel_acc_mps, 0.01, 10.0)?;
+        v.float(
+            "correlated_error_std_m",
+            self.correlated_error_std_m,
+            0.001,
+            100.0,
+        )?;
+        v.float(
+            "correlated_error_std_v_m",
+            self.correlated_error_std_v_m,
+            0.001,
+            100.0,
+        )?;
+        v.float(
+            "correlated_error_time_s",
+            self.correlated_error_time_s,
+            0.1,
+            10_000.0,
+        )?;
+        v.float("white_noise_fraction", self.white_noise_fraction, 0.01, 1.0)?;
+        v.float("min_pos_std_m", self.min_pos_std_m, 0.001, 100.0)?;
+        v.float("min_vel_std_mps", self.min_vel_std_mps, 0.001, 10.0)?;
+        v.float("gate_sigma", self.gate_sigma, 1.0, 100.0)?;
+        v.float("reset_after_s", self.reset_after_s, 0.1, 600.0)?;
+        v.float("timeout_s", self.timeout_s, 0.1, 60.0)?;
+        Ok(())
+    }
+}
+
+impl BaroOptions {
+    /// The ranges of the `[baro]` keys.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let v = Validator::new("baro");
+        v.float("noise_m", self.noise_m, 0.001, 100.0)?;
+        v.float("ground_effect_std_m", self.ground_effect_std_m, 0.0, 50.0)?;
+        v.float(
+            "ground_effect_height_m",
+            self.ground_effect_height_m,
+            0.0,
+            50.0,
+        )?;
+        v.float("fuse_rate_hz", self.fuse_rate_hz, 1.0, 1000.0)?;
+        v.float("reset_after_s", self.reset_after_s, 0.1, 600.0)?;
+        v.float("bias_random_walk", self.bias_random_walk, 0.0, 10.0)?;
+        v.float("initial_bias_std_m", self.initial_bias_std_m, 0.01, 1000.0)?;
+        v.float("gate_sigma", self.gate_sigma, 1.0, 100.0)?;
+        Ok(())
+    }
+}
+
+impl MagOptions {
+    /// The ranges of the `[mag]` keys.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let v = Validator::new("mag");
+        v.float("noise_gauss", self.noise_gauss, 1e-5, 1.0)?;
+        v.float("heading_noise_deg", self.heading_noise_deg, 0.01, 90.0)?;
+        v.float("declination_deg", self.declination_deg, -180.0, 180.0)?;
+        if super::magfield::parse_date(&self.model_date).is_none() {
+            return Err(v.error(
+                "model_date",
+                format!("\"{}\"", self.model_date),
+                "a date YYYY-MM-DD".into(),
+            ));
+        }
+        v.float("norm_tolerance", self.norm_tolerance, 0.0, 10.0)?;
+        v.float(
+            "inclination_tolerance_deg",
+            self.inclination_tolerance_deg,
+            0.0,
+            90.0,
+        )?;
+        v.float("fuse_rate_hz", self.fuse_rate_hz, 1.0, 1000.0)?;
+        v.float("delay_ms", self.delay_ms, 0.0, 500.0)?;
+        v.float(
+            "earth_field_random_walk",
+            self.earth_field_random_walk,
+            0.0,
+            1.0,
+        )?;
+        v.float("bias_random_walk", self.bias_random_walk, 0.0, 1.0)?;
+        v.float(
+            "initial_bias_std_gauss",
+            self.initial_bias_std_gauss,
+            1e-5,
+            10.0,
+        )?;
+        v.float(
+            "initial_earth_field_std_gauss",
+            self.initial_earth_field_std_gauss,
+            1e-5,
+            10.0,
+        )?;
+        v.float("gate_sigma", self.gate_sigma, 1.0, 100.0)?;
+        Ok(())
+    }
+}
+
+impl ZuptOptions {
+    /// The ranges of the `[zupt]` keys.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let v = Validator::new("zupt");
+        v.float("velocity_noise_mps", self.velocity_noise_mps, 1e-4, 10.0)?;
+        v.float(
+            "angular_rate_noise_radps",
+            self.angular_rate_noise_radps,
+            1e-6,
+            1.0,
+        )?;
+        v.float("rate_hz", self.rate_hz, 0.1, 1000.0)?;
+        v.float("window_s", self.window_s, 0.05, 2.0)?;
+        v.float("gyro_max_radps", self.gyro_max_radps, 1e-4, 10.0)?;
+        v.float("gyro_std_max_radps", self.gyro_std_max_radps, 1e-5, 10.0)?;
+        v.float("accel_std_max_mps2", self.accel_std_max_mps2, 1e-4, 10.0)?;
+        v.float(
+            "accel_norm_tolerance_mps2",
+            self.accel_norm_tolerance_mps2,
+            1e-3,
+            10.0,
+        )?;
+        v.float("gps_speed_max_mps", self.gps_speed_max_mps, 0.05, 100.0)?;
+        v.float(
+            "rate_max_aligned_radps",
+            self.rate_max_aligned_radps,
+            1e-4,
+            10.0,
+        )?;
+        v.float(
+            "horizontal_accel_max_mps2",
+            self.horizontal_accel_max_mps2,
+            1e-3,
+            10.0,
+        )?;
+        v.float("takeoff_height_m", self.takeoff_height_m, 0.1, 100.0)?;
+        v.float(
+            "landed_height_m",
+            self.landed_height_m,
+            0.01,
+            self.takeoff_height_m,
+        )?;
+        Ok(())
+    }
+}
+
+impl TiltOptions {
+    /// The ranges of the `[tilt]` keys.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let v = Validator::new("tilt");
+        v.float("noise_mps2", self.noise_mps2, 1e-4, 10.0)?;
+        v.float("rate_hz", self.rate_hz, 0.1, 1000.0)?;
+        Ok(())
+    }
+}
+
+impl AlignOptions {
+    /// The ranges of the `[align]` keys.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let v = Validator::new("align");
+        v.float("min_rest_s", self.min_rest_s, 0.1, 600.0)?;
+        v.float("min_fine_s", self.min_fine_s, 0.0, 600.0)?;
+        v.float("tilt_std_deg", self.tilt_std_deg, 0.01, 45.0)?;
+        v.float("yaw_std_deg", self.yaw_std_deg, 0.01, 180.0)?;
+        v.float("air_start_after_s", self.air_start_after_s, 0.1, 600.0)?;
+        v.float(
+            "air_start_tilt_std_deg",
+            self.air_start_tilt_std_deg,
+            0.1,
+            90.0,
+        )?;
+        Ok(())
+    }
+}
+
+impl FilterOptions {
+    /// The ranges of the `[filter]` keys.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let v = Validator::new("filter");
+        v.float(
+            "covariance_period_ms",
+            self.covariance_period_ms,
+            0.0,
+            100.0,
+        )?;
+        v.float("default_lat_deg", self.default_lat_deg, -90.0, 90.0)?;
+        v.float("default_lon_deg", self.default_lon_deg, -180.0, 180.0)?;
+        v.float("default_alt_m", self.default_alt_m, -500.0, 20_000.0)?;
+        v.float("min_att_std_deg", self.min_att_std_deg, 0.0, 10.0)?;
+        v.float("min_vel_std_mps", self.min_vel_std_mps, 0.0, 10.0)?;
+        v.float("min_pos_std_m", self.min_pos_std_m, 0.0, 100.0)?;
+        v.float("reanchor_distance_m", self.reanchor_distance_m, 0.0, 1.0e7)?;
+        Ok(())
+    }
+}
+
+impl EstimatorOptions {
+    /// Every estimator section's ranges, in config order.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        self.imu.validate()?;
+        self.gps.validate()?;
+        self.baro.validate()?;
+        self.mag.validate()?;
+        self.zupt.validate()?;
+        self.tilt.validate()?;
+        self.align.validate()?;
+        self.filter.validate()
+    }
 }

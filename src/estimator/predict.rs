@@ -34,8 +34,9 @@ pub struct ProcessNoise {
     pub gps_err_tau_s: f64,
 }
 
-/// How the covariance is discretized.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How the covariance is discretized (`filter.discretization`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Discretization {
     FirstOrder,
     Exact,

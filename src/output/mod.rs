@@ -3,5 +3,6 @@
 
 pub mod estimates_csv;
 pub mod odometry;
+pub mod options;
 pub mod output_file;
 pub mod samples_csv;

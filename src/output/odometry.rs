@@ -38,37 +38,13 @@ pub enum FramePreset {
     ArduPilot,
 }
 
-/// What the estimate carries to the autopilot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What the estimate carries to the autopilot (`output.mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum OutputMode {
     Full,
     VelocityAttitude,
     Attitude,
-}
-
-impl OutputMode {
-    pub fn parse(s: &str) -> Option<OutputMode> {
-        match s {
-            "full" => Some(OutputMode::Full),
-            "velocity_attitude" => Some(OutputMode::VelocityAttitude),
-            "attitude" => Some(OutputMode::Attitude),
-            _ => None,
-        }
-    }
-}
-
-/// `MAV_ESTIMATOR_TYPE` by name (PX4 rejects GPS and GPS_INS; NAIVE drops the covariance).
-pub fn estimator_type(name: &str) -> Option<MavEstimatorType> {
-    Some(match name {
-        "vio" => MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO,
-        "vision" => MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION,
-        "naive" => MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
-        "gps" => MavEstimatorType::MAV_ESTIMATOR_TYPE_GPS,
-        "gps_ins" => MavEstimatorType::MAV_ESTIMATOR_TYPE_GPS_INS,
-        "mocap" => MavEstimatorType::MAV_ESTIMATOR_TYPE_MOCAP,
-        "lidar" => MavEstimatorType::MAV_ESTIMATOR_TYPE_LIDAR,
-        _ => return None,
-    })
 }
 
 /// Upper triangle, row-major, of a symmetric 6×6 (diagonal at 0, 6, 11, 15, 18, 20).

@@ -10,7 +10,7 @@
 use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 
 use crate::estimator::earth::WGS84_A;
-use crate::estimator::options::GpsOptions;
+use crate::estimator::options::{GpsOptions, GpsSpeed};
 use crate::estimator::state::{N, VEL};
 use crate::estimator::update::Measurement;
 
@@ -371,10 +371,10 @@ pub fn gps_speed_3d_measurement(
 
 /// `gps.speed`: "horizontal", "3d", or "auto" (`None`: detect).
 pub fn configured_speed_meaning(o: &GpsOptions) -> Option<SpeedMeaning> {
-    match o.speed.as_str() {
-        "horizontal" => Some(SpeedMeaning::Horizontal),
-        "3d" => Some(SpeedMeaning::ThreeD),
-        _ => None,
+    match o.speed {
+        GpsSpeed::Horizontal => Some(SpeedMeaning::Horizontal),
+        GpsSpeed::ThreeD => Some(SpeedMeaning::ThreeD),
+        GpsSpeed::Auto => None,
     }
 }
 

@@ -14,7 +14,7 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use super::{SampleWindow, wrap_pi};
 use crate::estimator::core::Core;
 use crate::estimator::magfield::EarthField;
-use crate::estimator::options::MagOptions;
+use crate::estimator::options::{DeclinationSource, MagFusion, MagOptions};
 use crate::estimator::state::{ATT, MAG_B, MAG_N, N, Nominal, skew};
 use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
 use crate::sample::MagSample;
@@ -181,7 +181,7 @@ impl MagAid {
     }
 
     pub fn declination_rad(&self) -> f64 {
-        if self.opts.declination_source == "config" {
+        if self.opts.declination_source == DeclinationSource::Config {
             self.opts.declination_deg.to_radians()
         } else {
             self.model.map(|m| m.declination_rad).unwrap_or(0.0)
@@ -221,10 +221,10 @@ impl MagAid {
             Some(model) => field_consistent(&m_n_measured, model, &self.opts),
             None => true,
         };
-        let use_3d = match self.opts.fusion.as_str() {
-            "3d" => true,
-            "heading" => false,
-            _ => consistent,
+        let use_3d = match self.opts.fusion {
+            MagFusion::ThreeD => true,
+            MagFusion::Heading => false,
+            MagFusion::Auto => consistent,
         };
         if !consistent {
             self.disturbed += 1;
