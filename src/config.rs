@@ -151,13 +151,25 @@ fn typed<T: DeserializeOwned>(
     (value, prefix): (toml::Value, Option<String>),
     origin: &str,
 ) -> Result<T, ConfigError> {
-    T::deserialize(value).map_err(|e| {
+    T::deserialize(value.clone()).map_err(|e| {
         // Without a source text, toml's message ends with "in `keys`".
         let text = e.to_string();
-        let (inner, keys) = match text.trim_end().rsplit_once("\nin `") {
+        let (mut inner, keys) = match text.trim_end().rsplit_once("\nin `") {
             Some((m, k)) => (m.to_string(), Some(k.trim_end_matches('`').to_string())),
             None => (text.trim_end().to_string(), None),
         };
+        // A choice (a serde enum) given a number, a bool, ...: toml says
+        // "unit variant"; say what was given, as for any other string key.
+        let given = keys
+            .iter()
+            .flat_map(|k| k.split('.'))
+            .try_fold(&value, |v, k| v.get(k));
+        if let Some(given) = given.filter(|v| !v.is_str() && inner.contains("unit variant")) {
+            inner = format!(
+                "invalid type: {} `{given}`, expected a string",
+                given.type_str()
+            );
+        }
         let key = match (prefix, keys) {
             (Some(p), Some(k)) => Some(format!("{p}.{k}")),
             (p, k) => p.or(k),
@@ -251,6 +263,38 @@ mod tests {
             "u.toml",
         )
         .unwrap();
+    }
+
+    #[test]
+    fn a_bad_choice_names_the_key_and_the_choices() {
+        let e = Config::from_overrides("[gps]\nspeed = \"x\"\n", "u.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("u.toml") && e.contains("`gps.speed`"), "{e}");
+        assert!(e.contains("`auto`, `horizontal`, `3d`"), "{e}");
+        let e = Config::from_overrides("[gps]\nspeed = 3\n", "u.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`gps.speed`: invalid type: integer `3`"), "{e}");
+    }
+
+    #[test]
+    fn an_unknown_section_is_named() {
+        let e = Config::from_overrides("[gpss]\nspeed = \"auto\"\n", "u.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`gpss`") && e.contains("`decode`"), "{e}");
+    }
+
+    #[test]
+    fn the_printed_config_reads_back_the_same() {
+        for c in [
+            Config::embedded_default(),
+            Config::from_overrides(PX4_TOML, "px4").unwrap(),
+            Config::from_overrides(ARDUPILOT_TOML, "ardupilot").unwrap(),
+        ] {
+            assert_eq!(Config::from_toml_str(&c.to_toml(), "printed").unwrap(), c);
+        }
     }
 
     #[test]
