@@ -40,3 +40,4 @@ pub mod sample;
 pub(crate) mod test_rng;
 pub mod timeline;
 pub mod wire;
+pub mod validate;

@@ -35,6 +35,7 @@ pub mod clock;
 pub mod gps;
 pub mod imu;
 mod messages;
+pub mod options;
 mod source;
 mod stats;
 mod system;
@@ -43,7 +44,6 @@ use std::collections::BTreeSet;
 
 use mavlink::dialects::common::*;
 
-use crate::config::DecodeConfig;
 use crate::sample::{AutopilotEstimate, LandedState, Sample, VehicleStateSample};
 use crate::wire::frame::{Frame, message_name};
 use crate::wire::heartbeat::is_autopilot_heartbeat;
@@ -51,6 +51,7 @@ pub use check::Rejected;
 use clock::Clock;
 use imu::IntImu;
 use messages::is_decoded;
+use options::{BaroSource, DecodeOptions, ImuSource};
 use source::{AttFamily, BaroFamily, ImuFamily, SourceLock};
 pub use stats::{DecodeStats, FrameOrigin};
 use system::SystemFilter;
@@ -68,7 +69,7 @@ pub enum Decoded {
 
 /// The stateful decoder. See the module docs.
 pub struct Decoder {
-    cfg: DecodeConfig,
+    cfg: DecodeOptions,
     system: SystemFilter,
     clock: Clock,
     imu_lock: SourceLock<ImuFamily>,
@@ -83,17 +84,17 @@ pub struct Decoder {
 }
 
 impl Decoder {
-    pub fn new(cfg: &DecodeConfig) -> Decoder {
-        let imu_fixed = match cfg.imu_source.as_str() {
-            "highres_imu" => Some(ImuFamily::Highres),
-            "scaled_imu" => Some(ImuFamily::Scaled),
-            "raw_imu" => Some(ImuFamily::Raw),
-            _ => None,
+    pub fn new(cfg: &DecodeOptions) -> Decoder {
+        let imu_fixed = match cfg.imu_source {
+            ImuSource::HighresImu => Some(ImuFamily::Highres),
+            ImuSource::ScaledImu => Some(ImuFamily::Scaled),
+            ImuSource::RawImu => Some(ImuFamily::Raw),
+            ImuSource::Auto => None,
         };
-        let baro_fixed = match cfg.baro_source.as_str() {
-            "highres_imu" => Some(BaroFamily::Highres),
-            "scaled_pressure" => Some(BaroFamily::Scaled),
-            _ => None,
+        let baro_fixed = match cfg.baro_source {
+            BaroSource::HighresImu => Some(BaroFamily::Highres),
+            BaroSource::ScaledPressure => Some(BaroFamily::Scaled),
+            BaroSource::Auto => None,
         };
         Decoder {
             cfg: cfg.clone(),

@@ -7,7 +7,7 @@ use tracing::warn;
 use super::filter::Filter;
 use super::observability;
 use super::options::EstimatorOptions;
-use super::predict::{Discretization, ProcessNoise};
+use super::predict::ProcessNoise;
 use super::rest::{RestDetector, RestThresholds};
 use super::state::{
     ATT, BA, BBARO, BG, GPS_ERR, MAG_B, MAG_N, N, POS, STATE_NAMES, StateMask, VEL,
@@ -111,11 +111,7 @@ pub fn new_filter(o: &EstimatorOptions, mask: StateMask) -> Filter {
             _ => 0.0,
         };
     }
-    let disc = if f.discretization == "exact" {
-        Discretization::Exact
-    } else {
-        Discretization::FirstOrder
-    };
+    let disc = f.discretization;
     let filter = Filter::new(
         process_noise(o),
         disc,

@@ -12,13 +12,12 @@ use tracing::warn;
 use crate::config::Config;
 use crate::estimator::Estimate;
 use crate::live::autopilot_fusion::FusionMonitor;
-use crate::output::odometry::{
-    FramePreset, OutputMode, estimator_type, odometry, vision_position, vision_speed,
-};
+use crate::output::odometry::{FramePreset, OutputMode, odometry, vision_position, vision_speed};
+use crate::output::options::{Autopilot, OutputMessage};
 
 /// The estimate sender: which conventions, which message, how often.
 pub(super) struct Sender {
-    preset_cfg: String,
+    preset_cfg: Autopilot,
     /// The autopilot's kind (configured, or from its HEARTBEAT); nothing
     /// is sent before it is known.
     pub(super) preset: Option<FramePreset>,
@@ -33,16 +32,11 @@ impl Sender {
     pub(super) fn new(cfg: &Config) -> Sender {
         let o = &cfg.output;
         let sender = Sender {
-            preset_cfg: o.autopilot.clone(),
-            preset: match o.autopilot.as_str() {
-                "px4" => Some(FramePreset::Px4),
-                "ardupilot" => Some(FramePreset::ArduPilot),
-                _ => None,
-            },
-            mode: OutputMode::parse(&o.mode).unwrap_or(OutputMode::Full),
-            est_type: estimator_type(&o.estimator_type)
-                .unwrap_or(MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO),
-            vision: o.message == "vision",
+            preset_cfg: o.autopilot,
+            preset: o.autopilot.preset(),
+            mode: o.mode,
+            est_type: o.estimator_type.mav(),
+            vision: o.message == OutputMessage::Vision,
             period_us: (1e6 / o.rate_hz) as u64,
             last_sent_us: None,
         };
@@ -57,7 +51,7 @@ impl Sender {
     /// An autopilot HEARTBEAT: with `output.autopilot = "auto"`, the first
     /// one sets the conventions.
     pub(super) fn on_autopilot_heartbeat(&mut self, autopilot: MavAutopilot) {
-        if self.preset_cfg == "auto" && self.preset.is_none() {
+        if self.preset_cfg == Autopilot::Auto && self.preset.is_none() {
             self.preset = Some(if autopilot == MavAutopilot::MAV_AUTOPILOT_PX4 {
                 FramePreset::Px4
             } else {

@@ -4,15 +4,16 @@
 use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage};
 
 use crate::config::Config;
+use crate::decode::options::ImuSource;
 use crate::output::odometry::FramePreset;
 
 /// `(message id, rate Hz)` to request from an autopilot of kind `preset`.
 pub(super) fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f64)> {
     let o = &cfg.output;
     let mut v = Vec::new();
-    let imu_id = match (cfg.decode.imu_source.as_str(), preset) {
-        ("highres_imu", _) | ("auto", FramePreset::Px4) => 105,
-        ("raw_imu", _) => 27,
+    let imu_id = match (cfg.decode.imu_source, preset) {
+        (ImuSource::HighresImu, _) | (ImuSource::Auto, FramePreset::Px4) => 105,
+        (ImuSource::RawImu, _) => 27,
         _ => 26,
     };
     v.push((imu_id, o.imu_rate_hz));

@@ -4,5 +4,6 @@
 pub mod csv_number;
 pub mod estimates_csv;
 pub mod odometry;
+pub mod options;
 pub mod output_file;
 pub mod samples_csv;

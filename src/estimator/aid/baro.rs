@@ -330,7 +330,7 @@ mod tests {
     fn baro_step_at_rest(step_m: f64, step_s: f64) -> (u64, u8, f64) {
         let mut cfg = crate::config::Config::embedded_default();
         // No rotor-wash noise: the baro at its own 0.5 m σ while at rest.
-        cfg.baro.ground_effect_std_m = 0.0;
+        cfg.estimator.baro.ground_effect_std_m = 0.0;
         let mut est = Estimator::new(&cfg.estimator_options());
         let p0 = 95_000.0;
         // ISA near 95 kPa: dh/dp = −1 / (ρ g), ρ ≈ 1.14 kg/m³.

@@ -16,7 +16,7 @@ use super::window::SampleWindow;
 use crate::estimator::earth::wrap_pi;
 use crate::estimator::filter::Filter;
 use crate::estimator::magfield::{EarthField, parse_date, wmm_field};
-use crate::estimator::options::{EstimatorOptions, MagOptions};
+use crate::estimator::options::{DeclinationSource, EstimatorOptions, MagFusion, MagOptions};
 use crate::estimator::state::{ATT, MAG_B, MAG_N, N, Nominal, skew};
 use crate::estimator::update::{AidStatus, Gate, Measurement, Outcome};
 use crate::sample::MagSample;
@@ -201,7 +201,7 @@ impl MagAid {
     }
 
     pub fn declination_rad(&self) -> f64 {
-        if self.opts.declination_source == "config" {
+        if self.opts.declination_source == DeclinationSource::Config {
             self.opts.declination_deg.to_radians()
         } else {
             self.model.map(|m| m.declination_rad).unwrap_or(0.0)
@@ -238,10 +238,10 @@ impl MagAid {
             Some(model) => field_consistent(&m_n_measured, model, &self.opts),
             None => true,
         };
-        let use_3d = match self.opts.fusion.as_str() {
-            "3d" => true,
-            "heading" => false,
-            _ => consistent,
+        let use_3d = match self.opts.fusion {
+            MagFusion::ThreeD => true,
+            MagFusion::Heading => false,
+            MagFusion::Auto => consistent,
         };
         if !consistent {
             self.disturbed += 1;
