@@ -222,6 +222,12 @@ fn merge_tables(base: &mut toml::Table, over: toml::Table) {
 mod tests {
     use super::*;
 
+    fn error(text: &str) -> String {
+        Config::from_overrides(text, "u.toml")
+            .unwrap_err()
+            .to_string()
+    }
+
     #[test]
     fn embedded_default_and_presets_are_valid() {
         Config::embedded_default();
@@ -247,16 +253,12 @@ mod tests {
 
     #[test]
     fn source_keys_are_checked() {
-        let e = Config::from_overrides("[decode]\nbaro_source = \"gps\"\n", "u.toml")
-            .unwrap_err()
-            .to_string();
+        let e = error("[decode]\nbaro_source = \"gps\"\n");
         assert!(
             e.contains("decode.baro_source") && e.contains("scaled_pressure"),
             "{e}"
         );
-        let e = Config::from_overrides("[decode]\nimu_source = \"raw_imu\"\n", "u.toml")
-            .unwrap_err()
-            .to_string();
+        let e = error("[decode]\nimu_source = \"raw_imu\"\n");
         assert!(e.contains("raw_imu_is_scaled"), "{e}");
         Config::from_overrides(
             "[decode]\nimu_source = \"raw_imu\"\nraw_imu_is_scaled = true\n",
@@ -267,22 +269,16 @@ mod tests {
 
     #[test]
     fn a_bad_choice_names_the_key_and_the_choices() {
-        let e = Config::from_overrides("[gps]\nspeed = \"x\"\n", "u.toml")
-            .unwrap_err()
-            .to_string();
+        let e = error("[gps]\nspeed = \"x\"\n");
         assert!(e.contains("u.toml") && e.contains("`gps.speed`"), "{e}");
         assert!(e.contains("`auto`, `horizontal`, `3d`"), "{e}");
-        let e = Config::from_overrides("[gps]\nspeed = 3\n", "u.toml")
-            .unwrap_err()
-            .to_string();
+        let e = error("[gps]\nspeed = 3\n");
         assert!(e.contains("`gps.speed`: invalid type: integer `3`"), "{e}");
     }
 
     #[test]
     fn an_unknown_section_is_named() {
-        let e = Config::from_overrides("[gpss]\nspeed = \"auto\"\n", "u.toml")
-            .unwrap_err()
-            .to_string();
+        let e = error("[gpss]\nspeed = \"auto\"\n");
         assert!(e.contains("`gpss`") && e.contains("`decode`"), "{e}");
     }
 
