@@ -39,5 +39,5 @@ pub mod sample;
 #[cfg(test)]
 pub(crate) mod test_rng;
 pub mod timeline;
-pub mod wire;
 pub mod validate;
+pub mod wire;

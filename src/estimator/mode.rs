@@ -43,7 +43,7 @@ pub fn next_mode(
                 .max(1.01 * alignment.yaw_floor_std_rad);
             let yaw_ok = std.z <= yaw_limit || !o.mag.enabled;
             let done = elapsed >= o.align.min_fine_s && tilt_ok && yaw_ok;
-            if !(done || !at_rest) {
+            if !done && at_rest {
                 return mode;
             }
             if done {
