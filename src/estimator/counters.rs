@@ -59,21 +59,10 @@ impl ResetReason {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::Vector3;
-
+    use crate::estimator::aid::baro::tests::imu_at_rest;
     use crate::estimator::state::{BG, N};
     use crate::estimator::{Estimator, ResetReason};
-    use crate::sample::{BaroSample, ImuSample, Sample};
-
-    /// An IMU sample at rest, level (200 Hz streams in these tests).
-    fn imu_at_rest(time_us: u64) -> Sample {
-        Sample::Imu(ImuSample {
-            time_us,
-            accel_mps2: Vector3::new(0.0, 0.0, -9.81),
-            gyro_radps: Vector3::zeros(),
-            temperature_c: None,
-        })
-    }
+    use crate::sample::{BaroSample, Sample};
 
     #[test]
     fn a_negative_variance_resets_the_estimator_with_its_reason() {

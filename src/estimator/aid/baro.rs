@@ -252,12 +252,8 @@ impl AidSource for BaroAid {
         BaroAid::new(&o.baro)
     }
 
-    fn name(&self) -> &'static str {
-        self.status.name
-    }
-
     fn takes(&self, input: &AidInput) -> bool {
-        matches!(input, AidInput::Baro(_))
+        input.baro().is_some()
     }
 
     /// Enabled and initialized (the first sample then sets the altitude
@@ -266,19 +262,13 @@ impl AidSource for BaroAid {
         ctx.initialized && self.opts.enabled
     }
 
-    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
-        self.starting_conditions_passing(input, ctx)
-    }
-
     fn fuse(
         &mut self,
         filter: &mut Filter,
         input: &AidInput,
         ctx: &mut AidContext,
     ) -> Option<AidEvent> {
-        let AidInput::Baro(s) = input else {
-            return None;
-        };
+        let s = input.baro()?;
         let near_ground = self.near_ground(filter, s.time_us, ctx.in_air);
         match self.fuse_sample(filter, s, ctx.gps_height_fused, near_ground)? {
             BaroEvent::Fusion(outcome) => Some(AidEvent::Fused(outcome)),
@@ -308,14 +298,14 @@ impl AidSource for BaroAid {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::estimator::Estimator;
     use crate::estimator::aid::jacobian_check::{check, generic_state};
     use crate::sample::{ImuSample, MagSample, Sample};
 
     /// An IMU sample at rest, level (200 Hz streams in these tests).
-    fn imu_at_rest(time_us: u64) -> Sample {
+    pub(crate) fn imu_at_rest(time_us: u64) -> Sample {
         Sample::Imu(ImuSample {
             time_us,
             accel_mps2: Vector3::new(0.0, 0.0, -9.81),

@@ -356,29 +356,21 @@ impl AidSource for GpsAid {
         GpsAid::new(&g)
     }
 
-    fn name(&self) -> &'static str {
-        self.pos.name
-    }
-
     fn takes(&self, input: &AidInput) -> bool {
-        matches!(input, AidInput::Gps(_))
+        input.gps().is_some()
     }
 
     /// Every fix counts for the checks' `good_time_s`, initialized or not.
     fn observe(&mut self, input: &AidInput, _ctx: &AidContext) {
-        if let AidInput::Gps(s) = input {
+        if let Some(s) = input.gps() {
             self.ready_now = self.ready(s);
         }
     }
 
-    /// Enabled, and the checks passed continuously for `good_time_s`.
+    /// Enabled, and the checks passed continuously for `good_time_s` (the
+    /// same test goes on per fix: a failed check restarts `good_time_s`).
     fn starting_conditions_passing(&self, _input: &AidInput, ctx: &AidContext) -> bool {
         ctx.initialized && self.ready_now
-    }
-
-    /// The same test per fix: a failed check restarts `good_time_s`.
-    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
-        self.starting_conditions_passing(input, ctx)
     }
 
     fn fuse(
@@ -387,10 +379,7 @@ impl AidSource for GpsAid {
         input: &AidInput,
         _ctx: &mut AidContext,
     ) -> Option<AidEvent> {
-        match input {
-            AidInput::Gps(s) => Some(self.fuse_fix(filter, s)),
-            _ => None,
-        }
+        input.gps().map(|s| self.fuse_fix(filter, s))
     }
 
     fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {

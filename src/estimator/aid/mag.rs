@@ -287,20 +287,12 @@ impl AidSource for MagAid {
         aid
     }
 
-    fn name(&self) -> &'static str {
-        self.status_3d.name
-    }
-
     fn takes(&self, input: &AidInput) -> bool {
-        matches!(input, AidInput::Mag(_))
+        input.mag().is_some()
     }
 
     fn starting_conditions_passing(&self, _input: &AidInput, ctx: &AidContext) -> bool {
         ctx.initialized && self.opts.enabled
-    }
-
-    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
-        self.starting_conditions_passing(input, ctx)
     }
 
     fn fuse(
@@ -309,9 +301,7 @@ impl AidSource for MagAid {
         input: &AidInput,
         _ctx: &mut AidContext,
     ) -> Option<AidEvent> {
-        let AidInput::Mag(s) = input else {
-            return None;
-        };
+        let s = input.mag()?;
         self.on_sample(filter, s).map(AidEvent::Fused)
     }
 

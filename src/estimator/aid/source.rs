@@ -23,7 +23,39 @@ pub enum AidInput<'a> {
     Quiet(&'a QuietWindow),
 }
 
-impl AidInput<'_> {
+impl<'a> AidInput<'a> {
+    /// The GPS fix, if this input is one.
+    pub fn gps(&self) -> Option<&'a GpsSample> {
+        match *self {
+            AidInput::Gps(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// The baro sample, if this input is one.
+    pub fn baro(&self) -> Option<&'a BaroSample> {
+        match *self {
+            AidInput::Baro(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// The magnetometer sample, if this input is one.
+    pub fn mag(&self) -> Option<&'a MagSample> {
+        match *self {
+            AidInput::Mag(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// The IMU window, if this input is one.
+    pub fn quiet(&self) -> Option<&'a QuietWindow> {
+        match *self {
+            AidInput::Quiet(q) => Some(q),
+            _ => None,
+        }
+    }
+
     /// The input's time, µs.
     pub fn time_us(&self) -> u64 {
         match self {
@@ -84,7 +116,15 @@ pub trait AidSource {
         Self: Sized;
 
     /// The name of its first status record.
-    fn name(&self) -> &'static str;
+    fn name(&self) -> &'static str {
+        let mut name = "";
+        self.statuses(&mut |st| {
+            if name.is_empty() {
+                name = st.name;
+            }
+        });
+        name
+    }
 
     /// Whether this input is one it fuses.
     fn takes(&self, input: &AidInput) -> bool;
@@ -97,8 +137,10 @@ pub trait AidSource {
     fn starting_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool;
 
     /// May fusion go on with this input, once begun? (PX4
-    /// `continuing_conditions_passing`.)
-    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool;
+    /// `continuing_conditions_passing`.) By default the starting ones.
+    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
+        self.starting_conditions_passing(input, ctx)
+    }
 
     /// Fuse this input (the conditions passed). `ctx` may be updated for
     /// the sources that run after this one.

@@ -62,27 +62,19 @@ impl AidSource for TiltAid {
         TiltAid::new(&o.tilt)
     }
 
-    fn name(&self) -> &'static str {
-        self.status.name
-    }
-
     fn takes(&self, input: &AidInput) -> bool {
-        matches!(input, AidInput::Quiet(_))
+        input.quiet().is_some()
     }
 
     /// At rest, unless this window's zero velocity was rejected (then the
     /// specific force is not rest's either); or, without GPS, under low
     /// dynamics (`QuietWindow::low_dynamics_without_gps`).
     fn starting_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
-        let AidInput::Quiet(q) = input else {
+        let Some(q) = input.quiet() else {
             return false;
         };
         let rest = q.at_rest && ctx.zero_velocity != Some(Outcome::Rejected);
         ctx.initialized && self.opts.enabled && (rest || (!q.at_rest && q.low_dynamics_without_gps))
-    }
-
-    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
-        self.starting_conditions_passing(input, ctx)
     }
 
     /// The window-mean specific force at most at `tilt.rate_hz`; its σ five
@@ -94,9 +86,7 @@ impl AidSource for TiltAid {
         input: &AidInput,
         _ctx: &mut AidContext,
     ) -> Option<AidEvent> {
-        let AidInput::Quiet(q) = input else {
-            return None;
-        };
+        let q = input.quiet()?;
         if !self.limit.ready(q.time_us) {
             return None;
         }

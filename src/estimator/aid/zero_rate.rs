@@ -56,23 +56,15 @@ impl AidSource for ZeroRateAid {
         }
     }
 
-    fn name(&self) -> &'static str {
-        self.angular_rate.name
-    }
-
     fn takes(&self, input: &AidInput) -> bool {
-        matches!(input, AidInput::Quiet(_))
+        input.quiet().is_some()
     }
 
     /// At rest, and this window's zero velocity was fused (not rejected).
     fn starting_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
         self.enabled
-            && matches!(input, AidInput::Quiet(q) if q.at_rest)
+            && input.quiet().is_some_and(|q| q.at_rest)
             && ctx.zero_velocity.is_some_and(|o| o != Outcome::Rejected)
-    }
-
-    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
-        self.starting_conditions_passing(input, ctx)
     }
 
     fn fuse(
@@ -81,9 +73,7 @@ impl AidSource for ZeroRateAid {
         input: &AidInput,
         _ctx: &mut AidContext,
     ) -> Option<AidEvent> {
-        let AidInput::Quiet(q) = input else {
-            return None;
-        };
+        let q = input.quiet()?;
         let m = zero_rate_measurement(
             &q.mean_gyro_radps,
             filter.x(),

@@ -52,21 +52,13 @@ impl AidSource for ZeroVelocityAid {
         ZeroVelocityAid::new(&o.zupt)
     }
 
-    fn name(&self) -> &'static str {
-        self.velocity.name
-    }
-
     fn takes(&self, input: &AidInput) -> bool {
-        matches!(input, AidInput::Quiet(_))
+        input.quiet().is_some()
     }
 
     /// Enabled, and the window is rest (the IMU's test, not vetoed).
     fn starting_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
-        ctx.initialized && self.opts.enabled && matches!(input, AidInput::Quiet(q) if q.at_rest)
-    }
-
-    fn continuing_conditions_passing(&self, input: &AidInput, ctx: &AidContext) -> bool {
-        self.starting_conditions_passing(input, ctx)
+        ctx.initialized && self.opts.enabled && input.quiet().is_some_and(|q| q.at_rest)
     }
 
     /// At most at `zupt.rate_hz`.
@@ -76,9 +68,7 @@ impl AidSource for ZeroVelocityAid {
         input: &AidInput,
         ctx: &mut AidContext,
     ) -> Option<AidEvent> {
-        let AidInput::Quiet(q) = input else {
-            return None;
-        };
+        let q = input.quiet()?;
         if !self.limit.ready(q.time_us) {
             return None;
         }
