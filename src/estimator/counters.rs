@@ -59,7 +59,7 @@ impl ResetReason {
 
 #[cfg(test)]
 mod tests {
-    use crate::estimator::aid::baro::tests::imu_at_rest;
+    use crate::estimator::aid::jacobian_check::imu_at_rest;
     use crate::estimator::state::{BG, N};
     use crate::estimator::{Estimator, ResetReason};
     use crate::sample::{BaroSample, Sample};

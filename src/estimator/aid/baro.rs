@@ -298,21 +298,12 @@ impl AidSource for BaroAid {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
     use crate::estimator::Estimator;
+    use crate::estimator::aid::jacobian_check::imu_at_rest;
     use crate::estimator::aid::jacobian_check::{check, generic_state};
-    use crate::sample::{ImuSample, MagSample, Sample};
-
-    /// An IMU sample at rest, level (200 Hz streams in these tests).
-    pub(crate) fn imu_at_rest(time_us: u64) -> Sample {
-        Sample::Imu(ImuSample {
-            time_us,
-            accel_mps2: Vector3::new(0.0, 0.0, -9.81),
-            gyro_radps: Vector3::zeros(),
-            temperature_c: None,
-        })
-    }
+    use crate::sample::{MagSample, Sample};
 
     /// At rest for `rest_s` (200 Hz IMU, 50 Hz baro and mag, no GPS), then
     /// the baro reads `step_m` higher for `step_s`: (baro resets, reset

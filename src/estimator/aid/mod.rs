@@ -185,6 +185,16 @@ pub(crate) mod jacobian_check {
         }
     }
 
+    /// An IMU sample at rest, level (200 Hz streams in these tests).
+    pub fn imu_at_rest(time_us: u64) -> crate::sample::Sample {
+        crate::sample::Sample::Imu(crate::sample::ImuSample {
+            time_us,
+            accel_mps2: nalgebra::Vector3::new(0.0, 0.0, -9.81),
+            gyro_radps: nalgebra::Vector3::zeros(),
+            temperature_c: None,
+        })
+    }
+
     /// A nominal state with every component non-trivial.
     pub fn generic_state() -> Nominal {
         use nalgebra::{UnitQuaternion, Vector3};
