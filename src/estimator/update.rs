@@ -294,19 +294,24 @@ fn joseph_upper_mirrored<const M: usize>(
 /// Complementary error function (W. J. Cody's rational approximation via
 /// Numerical Recipes' `erfcc`, fractional error < 1.2e-7 everywhere).
 pub fn erfc(x: f64) -> f64 {
+    // The polynomial in `t`, by Horner's rule from the highest coefficient:
+    // c₁ + t (c₂ + t (… + t c₉)). (Written as one nested expression it
+    // took rustfmt half a minute.)
+    const C: [f64; 9] = [
+        1.000_023_68,
+        0.374_091_96,
+        0.096_784_18,
+        -0.186_288_06,
+        0.278_868_07,
+        -1.135_203_98,
+        1.488_515_87,
+        -0.822_152_23,
+        0.170_872_77,
+    ];
     let z = x.abs();
     let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87
-                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
+    let poly = C[..8].iter().rev().fold(C[8], |acc, &c| c + t * acc);
+    let r = t * (-z * z - 1.265_512_23 + t * poly).exp();
     if x >= 0.0 { r } else { 2.0 - r }
 }
 
