@@ -365,7 +365,6 @@ impl Estimator {
         let events = self.aids.run(&mut self.filter, input, &mut ctx);
         for event in events.into_iter().flatten() {
             match event {
-                AidEvent::Fused(_) => {}
                 AidEvent::SetOrigin(fix) => {
                     let AidInput::Gps(g) = input else { continue };
                     let ctx = self.origin_context();

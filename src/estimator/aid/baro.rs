@@ -271,7 +271,7 @@ impl AidSource for BaroAid {
         let s = input.baro()?;
         let near_ground = self.near_ground(filter, s.time_us, ctx.in_air);
         match self.fuse_sample(filter, s, ctx.gps_height_fused, near_ground)? {
-            BaroEvent::Fusion(outcome) => Some(AidEvent::Fused(outcome)),
+            BaroEvent::Fusion(_) => None,
             BaroEvent::Reset { height } => {
                 warn!(
                     t_s = s.time_us as f64 * 1e-6,

@@ -302,7 +302,8 @@ impl AidSource for MagAid {
         _ctx: &mut AidContext,
     ) -> Option<AidEvent> {
         let s = input.mag()?;
-        self.on_sample(filter, s).map(AidEvent::Fused)
+        self.on_sample(filter, s);
+        None
     }
 
     fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {

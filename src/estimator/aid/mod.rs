@@ -83,7 +83,7 @@ impl AidSources {
     /// Give `input` to every source that takes it, in registration order:
     /// each one fuses while its starting (then continuing) conditions pass.
     /// Returns, in order, what their fusions ask of the estimator beyond a
-    /// plain fusion (`AidEvent::Fused` is left out).
+    /// plain fusion (whose outcome is in the sources' status records).
     pub fn run(
         &mut self,
         filter: &mut Filter,
@@ -93,9 +93,6 @@ impl AidSources {
         let mut events = [None; MAX_EVENTS];
         let mut n = 0;
         let mut on_event = |e: AidEvent| {
-            if matches!(e, AidEvent::Fused(_)) {
-                return;
-            }
             debug_assert!(n < MAX_EVENTS, "at most {MAX_EVENTS} events per input");
             if let Some(slot) = events.get_mut(n) {
                 *slot = Some(e);

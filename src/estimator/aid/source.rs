@@ -97,8 +97,6 @@ pub struct AidContext {
 /// What a source's fusion asks of the estimator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AidEvent {
-    /// The measurement went through the update routine.
-    Fused(Outcome),
     /// A good GPS fix and no local origin yet: set it here.
     SetOrigin(Geodetic),
     /// A GPS fix was fused or rejected: the location moved.
@@ -142,8 +140,9 @@ pub trait AidSource {
         self.starting_conditions_passing(input, ctx)
     }
 
-    /// Fuse this input (the conditions passed). `ctx` may be updated for
-    /// the sources that run after this one.
+    /// Fuse this input (the conditions passed); returns what the estimator
+    /// must do beyond the fusion, if anything. `ctx` may be updated for the
+    /// sources that run after this one.
     fn fuse(
         &mut self,
         filter: &mut Filter,

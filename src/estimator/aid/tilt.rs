@@ -97,8 +97,8 @@ impl AidSource for TiltAid {
             filter.gravity_n(),
             self.opts.noise_mps2 * sigma_scale,
         );
-        let o = filter.fuse(&m, &self.gate, &[], &mut self.status, q.time_us);
-        Some(AidEvent::Fused(o))
+        filter.fuse(&m, &self.gate, &[], &mut self.status, q.time_us);
+        None
     }
 
     fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {

@@ -80,8 +80,8 @@ impl AidSource for ZeroRateAid {
             filter.earth_rate_n(),
             self.noise_radps,
         );
-        let o = filter.fuse(&m, &self.gate, &[], &mut self.angular_rate, q.time_us);
-        Some(AidEvent::Fused(o))
+        filter.fuse(&m, &self.gate, &[], &mut self.angular_rate, q.time_us);
+        None
     }
 
     fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {

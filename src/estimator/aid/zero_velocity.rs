@@ -75,7 +75,7 @@ impl AidSource for ZeroVelocityAid {
         let m = zero_velocity_measurement(filter.x(), self.opts.velocity_noise_mps);
         let o = filter.fuse(&m, &self.gate, &[], &mut self.velocity, q.time_us);
         ctx.zero_velocity = Some(o);
-        Some(AidEvent::Fused(o))
+        None
     }
 
     fn statuses(&self, f: &mut dyn FnMut(&AidStatus)) {
