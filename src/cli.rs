@@ -173,6 +173,9 @@ pub enum Command {
         /// Stop after this many seconds (default: run until interrupted).
         #[arg(long, value_name = "S")]
         duration: Option<f64>,
+        /// Write every received frame to this tlog (replay it with `mavnav replay`).
+        #[arg(long, value_name = "FILE")]
+        record: Option<std::path::PathBuf>,
     },
 }
 
@@ -181,8 +184,10 @@ fn parse_url(s: &str) -> Result<LinkUrl, String> {
 }
 
 /// Logs to stderr (stdout stays for results), filter from `--log`, else
-/// RUST_LOG, else `info`.
+/// RUST_LOG, else `info`; colour only when stderr is a terminal (a file or
+/// journald gets plain text).
 pub fn init_logging(cli: &Cli) {
+    use std::io::IsTerminal;
     let filter = cli
         .log
         .clone()
@@ -193,6 +198,7 @@ pub fn init_logging(cli: &Cli) {
             tracing_subscriber::EnvFilter::try_new(&filter).unwrap_or_else(|_| "info".into()),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_target(false)
         .try_init();
 }

@@ -28,6 +28,8 @@ pub struct DemoOptions {
     /// mock what arrived (`score.estimates.covariance_log`), mavnav the
     /// filter's standard deviations (`report.sent_log`).
     pub record_covariance: bool,
+    /// mavnav writes every frame it receives to this tlog (`run --record`).
+    pub record: Option<std::path::PathBuf>,
 }
 
 /// The mock autopilot on `udpin:127.0.0.1:0`, mavnav on `udpout:` to it;
@@ -46,6 +48,7 @@ pub async fn run_demo(
         duration_s,
         show_status,
         record_covariance: false,
+        record: None,
     };
     run_demo_with(cfg, scenario, flavour, &opts).await
 }
@@ -103,6 +106,8 @@ pub async fn run_demo_with(
             stop: Some(stop_rx),
             status: Some(report_tx),
             record_sent: o.record_covariance,
+            record: o.record.clone(),
+            stop_on_signals: false,
         },
     )
     .await?;

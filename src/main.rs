@@ -188,6 +188,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             connect,
             sysid,
             duration,
+            record,
         } => {
             let mut cfg = cfg.clone();
             if let Some(id) = sysid {
@@ -200,6 +201,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 mavnav::live::RunLimits {
                     duration: duration.map(std::time::Duration::from_secs_f64),
                     status_to_stderr: true,
+                    record: record.clone(),
+                    stop_on_signals: true,
                     ..Default::default()
                 },
             ))?;

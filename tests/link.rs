@@ -239,3 +239,51 @@ async fn tcpout_keeps_retrying_until_the_peer_appears() {
     assert_eq!(link.connects(), 1);
     assert_eq!(link.dropped_outgoing(), 1);
 }
+
+/// SIGTERM (systemd's stop) and SIGINT (Ctrl-C) end `mavnav run` cleanly:
+/// exit 0, the end-of-run summary on stdout, the recording closed; the log
+/// into a pipe carries no colour codes.
+#[cfg(unix)]
+#[test]
+fn run_stops_cleanly_on_sigterm_and_sigint() {
+    use std::process::{Command, Stdio};
+    for signal in ["TERM", "INT"] {
+        let dir = tempfile::tempdir().unwrap();
+        let rec = dir.path().join("in.tlog");
+        let child = Command::new(env!("CARGO_BIN_EXE_mavnav"))
+            .args(["run", "--connect", "udpin:127.0.0.1:0", "--record"])
+            .arg(&rec)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Let it set up its handlers and link.
+        std::thread::sleep(std::time::Duration::from_millis(700));
+        let killed = Command::new("kill")
+            .args([format!("-{signal}"), child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.success(),
+            "SIG{signal}: {:?}\n{stderr}",
+            out.status
+        );
+        assert!(
+            String::from_utf8_lossy(&out.stdout).contains("live run:"),
+            "SIG{signal}: the summary is written"
+        );
+        assert!(
+            stderr.contains(&format!("SIG{signal}: stopping")),
+            "{stderr}"
+        );
+        assert!(stderr.contains("recording closed"), "{stderr}");
+        assert!(rec.exists());
+        assert!(
+            !stderr.contains('\x1b'),
+            "no colour codes into a file or pipe"
+        );
+    }
+}

@@ -340,3 +340,49 @@ fn ardupilot_without_usable_estimates_reports_fusion_no() {
     assert_eq!(f.fusion, mavnav::live::autopilot_fusion::Fusion::No, "{f}");
     assert!(f.why.contains("EKF_STATUS_REPORT"), "{f}");
 }
+
+/// `run --record`: every frame mavnav received, as a tlog that `replay`
+/// reads back — the same IMU samples, and an estimate that navigates. With
+/// the ArduPilot flavour and `imu_source = "auto"`, mavnav asks for
+/// HIGHRES_IMU (float, µs stamps) rather than the integer SCALED_IMU.
+#[test]
+fn a_live_run_records_what_it_received_and_the_recording_replays() {
+    let dir = tempfile::tempdir().unwrap();
+    let tlog = dir.path().join("live.tlog");
+    let mut sc = Scenario::load("hover").unwrap();
+    sc.duration_s = Some(40.0);
+    let cfg = Config::load(Some(std::path::Path::new("ardupilot"))).unwrap();
+    let opts = mavnav::demo::DemoOptions {
+        speed: 10.0,
+        record: Some(tlog.clone()),
+        ..Default::default()
+    };
+    let r = runtime()
+        .block_on(mavnav::demo::run_demo_with(
+            &cfg,
+            &sc,
+            Flavour::ArduPilot,
+            &opts,
+        ))
+        .unwrap();
+    println!("{}", r.report);
+    let live_imu = r.report.samples[mavnav::sample::SensorKind::Imu.index()];
+    assert!(live_imu > 1500, "{live_imu} IMU samples live (50 Hz)");
+    let rep = mavnav::replay::run_replay(&tlog, &cfg, false, None, false).unwrap();
+    let s = &rep.summary;
+    println!("{s}");
+    assert_eq!(
+        s.decode.imu_source,
+        Some("HIGHRES_IMU"),
+        "the IMU stream asked for"
+    );
+    let replay_imu = s.samples(mavnav::sample::SensorKind::Imu);
+    // The live run stops with the reorder window's last samples unreleased
+    // (30 ms: one or two at 50 Hz); the replay releases them at the end.
+    assert!(
+        (live_imu..=live_imu + 3).contains(&replay_imu),
+        "the recording holds every IMU sample: {replay_imu} replayed, {live_imu} live"
+    );
+    assert_eq!(s.frames.crc_failures, 0);
+    assert!(rep.first_navigating_us.is_some(), "the replay navigates");
+}

@@ -17,9 +17,11 @@
 //!
 //! [`run_live`] is the loop; `session` holds the run's state and handles
 //! each of its events (setup, tick, frame, the summary at the end),
-//! `sender` builds what goes out, `report` is what a run did.
+//! `sender` builds what goes out, `report` is what a run did, `recorder`
+//! writes what came in to a tlog (`--record`).
 
 pub mod autopilot_fusion;
+mod recorder;
 mod report;
 mod sender;
 mod session;
@@ -49,6 +51,51 @@ pub struct RunLimits {
     pub status: Option<tokio::sync::watch::Sender<LiveReport>>,
     /// Keep a [`SentRecord`] of every estimate sent in `LiveReport::sent_log` (tests).
     pub record_sent: bool,
+    /// Write every received frame to this tlog (`run --record`).
+    pub record: Option<std::path::PathBuf>,
+    /// Stop cleanly on SIGINT and SIGTERM: flush the recording, write the
+    /// summary, return (so `run` exits 0 under systemd and Ctrl-C).
+    pub stop_on_signals: bool,
+}
+
+/// SIGINT and SIGTERM as streams (registered once, so a signal that comes
+/// between two loop turns is not lost).
+struct StopSignals {
+    #[cfg(unix)]
+    int: tokio::signal::unix::Signal,
+    #[cfg(unix)]
+    term: tokio::signal::unix::Signal,
+}
+
+impl StopSignals {
+    fn new() -> anyhow::Result<StopSignals> {
+        #[cfg(unix)]
+        {
+            use tokio::signal::unix::{SignalKind, signal};
+            Ok(StopSignals {
+                int: signal(SignalKind::interrupt())?,
+                term: signal(SignalKind::terminate())?,
+            })
+        }
+        #[cfg(not(unix))]
+        Ok(StopSignals {})
+    }
+
+    /// The name of the signal that came.
+    async fn next(&mut self) -> &'static str {
+        #[cfg(unix)]
+        {
+            tokio::select! {
+                _ = self.int.recv() => "SIGINT",
+                _ = self.term.recv() => "SIGTERM",
+            }
+        }
+        #[cfg(not(unix))]
+        {
+            let _ = tokio::signal::ctrl_c().await;
+            "Ctrl-C"
+        }
+    }
 }
 
 /// Run until the link closes or `limits.duration` passes.
@@ -57,17 +104,26 @@ pub async fn run_live(
     url: &LinkUrl,
     limits: RunLimits,
 ) -> anyhow::Result<LiveReport> {
-    let mut s = Session::open(cfg, url, limits.record_sent).await?;
+    let mut s = Session::open(cfg, url, limits.record_sent, limits.record.as_deref()).await?;
     let start = s.start();
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     let deadline = limits.duration.map(|d| start + d);
     let mut stop = limits.stop.clone();
     let mut status_line = limits.status_to_stderr.then(StatusLine::stderr);
+    let mut signals = if limits.stop_on_signals {
+        Some(StopSignals::new()?)
+    } else {
+        None
+    };
 
     loop {
         let sleep_until = deadline.unwrap_or(start + Duration::from_secs(u32::MAX as u64));
         tokio::select! {
             _ = tokio::time::sleep_until(sleep_until.into()), if deadline.is_some() => break,
+            name = async { signals.as_mut().expect("guarded").next().await }, if signals.is_some() => {
+                tracing::info!("{name}: stopping; the recording is flushed and the summary written");
+                break;
+            }
             r = async { stop.as_mut().expect("guarded").changed().await }, if stop.is_some() => {
                 if r.is_err() || *stop.as_ref().expect("guarded").borrow() {
                     break;

@@ -4,18 +4,23 @@
 //! and estimator, the estimate out, a reboot, our STATUSTEXT), and the
 //! summary at the end ([`Session::finish`]).
 
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, MavSeverity};
 use tracing::{info, warn};
 
 use crate::config::Config;
+use crate::decode::options::ImuSource;
 use crate::estimator::{Estimator, NavMode, ResetReason};
 use crate::link::{Link, LinkUrl, Received};
 use crate::live::autopilot_fusion::FusionMonitor;
+use crate::live::recorder::Recorder;
 use crate::live::report::{LiveReport, SentRecord};
 use crate::live::sender::{Sender, heartbeat, statustext};
-use crate::live::streams::{set_interval, stream_requests};
+use crate::live::streams::{
+    HIGHRES_FALLBACK_AFTER, HIGHRES_IMU_ID, SCALED_IMU_ID, set_interval, stream_requests,
+};
 use crate::live::timesync::{BootClock, answer};
 use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
@@ -39,24 +44,31 @@ pub(super) struct Session<'a> {
     autopilot_sysid: Option<u8>,
     /// Streams requested since the autopilot was found (or rebooted).
     requested: bool,
+    /// When HIGHRES_IMU was asked for and none has come yet (the fallback
+    /// to SCALED_IMU is asked for after `HIGHRES_FALLBACK_AFTER`).
+    highres_awaited: Option<Instant>,
     last_mode: Option<NavMode>,
     last_statustext: Option<Instant>,
     /// What one frame makes us send, and the records of the estimates in it.
     out: Vec<MavMessage>,
     out_records: Vec<SentRecord>,
     record_sent: bool,
+    recorder: Option<Recorder>,
     pub(super) report: LiveReport,
 }
 
 impl<'a> Session<'a> {
     /// Open the link and set everything up; `record_sent`: keep a
-    /// [`SentRecord`] of every estimate sent.
+    /// [`SentRecord`] of every estimate sent; `record`: write every
+    /// received frame to this tlog.
     pub(super) async fn open(
         cfg: &'a Config,
         url: &LinkUrl,
         record_sent: bool,
+        record: Option<&Path>,
     ) -> anyhow::Result<Session<'a>> {
         let o = &cfg.output;
+        let recorder = record.map(Recorder::create).transpose()?;
         let link = Link::open(url, o.sysid, o.compid).await?;
         info!(url = %url, "link open");
         let pipe = Pipeline::new(cfg);
@@ -77,11 +89,13 @@ impl<'a> Session<'a> {
             start: Instant::now(),
             autopilot_sysid: None,
             requested: false,
+            highres_awaited: None,
             last_mode: None,
             last_statustext: None,
             out: Vec::with_capacity(8),
             out_records: Vec::with_capacity(8),
             record_sent,
+            recorder,
             report,
         })
     }
@@ -99,15 +113,45 @@ impl<'a> Session<'a> {
     /// Once a second: our HEARTBEAT, and the autopilot's latest answer on
     /// fusion (logged when it changes).
     pub(super) fn tick(&mut self) {
+        if let Some(r) = self.recorder.as_mut() {
+            r.flush();
+        }
         if self.link.send(&heartbeat()).is_ok() {
             self.report.heartbeats_sent += 1;
         }
         self.poll_ekf_status();
+        self.imu_fallback();
         let now_seen = self.fusion.seen(self.sender.preset);
         if now_seen.fusion != self.report.fusion.fusion {
             info!(fusion = now_seen.fusion.name(), why = %now_seen.why, "fusion by the autopilot");
         }
         self.report.fusion = now_seen;
+    }
+
+    /// No HIGHRES_IMU came after asking for it (an ArduPilot build without
+    /// it): ask for SCALED_IMU, once per connection.
+    fn imu_fallback(&mut self) {
+        if let (Some(asked), Some(target)) = (self.highres_awaited, self.autopilot_sysid)
+            && asked.elapsed() >= HIGHRES_FALLBACK_AFTER
+        {
+            self.highres_awaited = None;
+            warn!(
+                "no HIGHRES_IMU {} s after asking for it: asking for SCALED_IMU instead \
+                 (integer mrad/s and mg; set decode.imu_source to choose)",
+                HIGHRES_FALLBACK_AFTER.as_secs()
+            );
+            if self
+                .link
+                .send(&set_interval(
+                    target,
+                    SCALED_IMU_ID,
+                    self.cfg.output.imu_rate_hz,
+                ))
+                .is_ok()
+            {
+                self.report.stream_requests += 1;
+            }
+        }
     }
 
     /// A new EKF_STATUS_REPORT of the autopilot's, picked up by the link.
@@ -124,6 +168,9 @@ impl<'a> Session<'a> {
     /// One received frame, start to end.
     pub(super) fn on_frame(&mut self, r: Received) {
         self.report.frames_in += 1;
+        if let Some(rec) = self.recorder.as_mut() {
+            rec.write(&r);
+        }
         let arrival = Instant::now();
         let local_us = (arrival - self.start).as_micros() as u64;
         self.on_live_message(&r, local_us);
@@ -188,6 +235,7 @@ impl<'a> Session<'a> {
             // The boot clock is observed at *arrival* (before the
             // reorder buffer), from the autopilot's IMU stamps.
             MavMessage::HIGHRES_IMU(m) if Some(frame.sysid) == self.autopilot_sysid => {
+                self.highres_awaited = None;
                 self.clock.observe(local_us, m.time_usec);
             }
             MavMessage::SCALED_IMU(m) if Some(frame.sysid) == self.autopilot_sysid => {
@@ -228,6 +276,9 @@ impl<'a> Session<'a> {
             for (id, rate) in stream_requests(self.cfg, preset) {
                 if self.link.send(&set_interval(target, id, rate)).is_ok() {
                     self.report.stream_requests += 1;
+                }
+                if id == HIGHRES_IMU_ID && self.cfg.decode.imu_source == ImuSource::Auto {
+                    self.highres_awaited = Some(Instant::now());
                 }
             }
             self.requested = true;
@@ -322,9 +373,13 @@ impl<'a> Session<'a> {
             est,
             sender,
             fusion,
+            recorder,
             mut report,
             ..
         } = self;
+        if let Some(r) = recorder {
+            r.finish();
+        }
         report.fusion = fusion.seen(sender.preset);
         report.odometry_echoes = fusion.echoes();
         report.aid = est.aid_status();

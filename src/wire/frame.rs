@@ -84,6 +84,50 @@ impl Frame {
     }
 }
 
+impl Frame {
+    /// The frame as it goes on the wire, unsigned, its CRC computed anew
+    /// (the bytes a tlog records), into `out`; returns the length, or
+    /// `None` for an id outside the common dialect (its `crc_extra` is
+    /// unknown here). Allocates nothing.
+    pub fn write_wire(&self, out: &mut [u8; MAX_FRAME_LEN]) -> Option<usize> {
+        let extra = crc_extra(self.msgid)?;
+        let n = self.len as usize;
+        let header = match self.version {
+            MavlinkVersion::V1 => {
+                out[..V1_HEADER].copy_from_slice(&[
+                    STX_V1,
+                    self.len,
+                    self.seq,
+                    self.sysid,
+                    self.compid,
+                    self.msgid as u8,
+                ]);
+                V1_HEADER
+            }
+            MavlinkVersion::V2 => {
+                let id = self.msgid.to_le_bytes();
+                out[..V2_HEADER].copy_from_slice(&[
+                    STX_V2,
+                    self.len,
+                    0, // incompat flags: the signature is not kept
+                    0,
+                    self.seq,
+                    self.sysid,
+                    self.compid,
+                    id[0],
+                    id[1],
+                    id[2],
+                ]);
+                V2_HEADER
+            }
+        };
+        out[header..header + n].copy_from_slice(self.payload());
+        let crc = frame_crc(&out[1..header + n], extra).to_le_bytes();
+        out[header + n..header + n + CRC_LEN].copy_from_slice(&crc);
+        Some(header + n + CRC_LEN)
+    }
+}
+
 impl fmt::Debug for Frame {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Frame")
@@ -549,6 +593,22 @@ mod tests {
             frames.push(Frame::from_message(v, header(i as u8), &msg));
         }
         (bytes, frames)
+    }
+
+    #[test]
+    fn write_wire_gives_back_the_bytes_the_frame_came_from() {
+        let (bytes, frames) = stream(12);
+        let mut again = Vec::new();
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        for f in &frames {
+            let n = f.write_wire(&mut buf).expect("common-dialect id");
+            again.extend_from_slice(&buf[..n]);
+        }
+        assert_eq!(again, bytes);
+        // An id outside the common dialect has no crc_extra here.
+        let mut odd = frames[1];
+        odd.msgid = 193;
+        assert_eq!(odd.write_wire(&mut buf), None);
     }
 
     fn collect(d: &mut Deframer, bytes: &[u8], chunk: usize) -> Vec<Frame> {
