@@ -23,6 +23,12 @@ pub const TEMPERATURE_BIT: u16 = 0x1000;
 pub const ACCEL_LIMIT_MPS2: f64 = 1000.0; // ~100 g; MEMS parts clip at 16–32 g
 pub const GYRO_LIMIT_RADPS: f64 = 100.0;
 pub const MAG_LIMIT_GAUSS: f64 = 20.0; // Earth ~0.25–0.65 G; generous for uncalibrated parts
+/// ArduPilot's `GCS_MAVLINK::send_highres_imu` (master, 2026) multiplies the
+/// compass field, which it keeps in mG, by 1000 where it means 0.001 ("convert
+/// to gauss"): its HIGHRES_IMU mag is in µG. A field out of range as gauss
+/// whose magnitude is a plausible field in µG (0.01–20 G) is read as such.
+pub const MICROGAUSS_PER_GAUSS: f64 = 1e6;
+const MICROGAUSS_FIELD_MIN: f64 = 0.01 * MICROGAUSS_PER_GAUSS;
 pub const PRESSURE_MIN_PA: f64 = 500.0; // ~35 km altitude
 pub const PRESSURE_MAX_PA: f64 = 120_000.0;
 pub const TEMPERATURE_MIN_C: f64 = -100.0;
@@ -34,6 +40,8 @@ pub const TEMPERATURE_MAX_C: f64 = 150.0;
 pub struct HighresParts {
     pub imu: Result<Option<ImuSample>, Rejected>,
     pub mag: Result<Option<MagSample>, Rejected>,
+    /// The mag fields were in µG (ArduPilot's scaling), converted.
+    pub mag_in_microgauss: bool,
     pub baro: Result<Option<BaroSample>, Rejected>,
 }
 
@@ -61,8 +69,16 @@ pub fn from_highres(m: &HIGHRES_IMU_DATA) -> HighresParts {
     } else {
         Ok(None)
     };
+    let mut mag_in_microgauss = false;
     let mag = if has(MAG_BITS) {
-        let field = Vector3::new(m.xmag as f64, m.ymag as f64, m.zmag as f64);
+        let mut field = Vector3::new(m.xmag as f64, m.ymag as f64, m.zmag as f64);
+        let norm = field.norm();
+        if field.iter().any(|x| x.abs() > MAG_LIMIT_GAUSS)
+            && (MICROGAUSS_FIELD_MIN..=MAG_LIMIT_GAUSS * MICROGAUSS_PER_GAUSS).contains(&norm)
+        {
+            field /= MICROGAUSS_PER_GAUSS;
+            mag_in_microgauss = true;
+        }
         check_vec("mag", &field, MAG_LIMIT_GAUSS).map(|()| {
             Some(MagSample {
                 time_us,
@@ -102,7 +118,12 @@ pub fn from_highres(m: &HIGHRES_IMU_DATA) -> HighresParts {
     } else {
         Ok(None)
     };
-    HighresParts { imu, mag, baro }
+    HighresParts {
+        imu,
+        mag,
+        mag_in_microgauss,
+        baro,
+    }
 }
 
 /// The integer IMU messages, unpacked to one shape.
@@ -171,6 +192,27 @@ mod tests {
             fields_updated: HighresImuUpdatedFlags::from_bits_retain(bits),
             id: 0,
         }
+    }
+
+    #[test]
+    fn ardupilot_microgauss_mag_is_read_as_such_and_garbage_still_rejected() {
+        // What ArduPilot master sends: mG × 1000 (the SITL's field, µG).
+        let mut m = highres(0x1FFF);
+        (m.xmag, m.ymag, m.zmag) = (224015.5, 80639.21, -528911.7);
+        let p = from_highres(&m);
+        assert!(p.mag_in_microgauss);
+        let f = p.mag.unwrap().unwrap().field_gauss;
+        assert!((f - Vector3::new(0.2240155, 0.08063921, -0.5289117)).norm() < 1e-6);
+        // Gauss as the spec says: untouched.
+        let p = from_highres(&highres(0x1FFF));
+        assert!(!p.mag_in_microgauss);
+        // Out of range either way: rejected, the IMU part kept.
+        (m.xmag, m.ymag, m.zmag) = (5.0e8, 0.0, 0.0);
+        let p = from_highres(&m);
+        assert!(p.mag.is_err() && !p.mag_in_microgauss);
+        assert!(p.imu.unwrap().is_some());
+        (m.xmag, m.ymag, m.zmag) = (30.0, 0.0, 0.0);
+        assert!(from_highres(&m).mag.is_err());
     }
 
     #[test]

@@ -357,6 +357,20 @@ impl Decoder {
             Ok(None) => {}
             Err(r) => self.reject(name, r, origin),
         }
+        if parts.mag_in_microgauss && matches!(parts.mag, Ok(Some(_))) {
+            let n = self
+                .stats
+                .ignored
+                .entry((name, "mag in µG, read as such (ArduPilot's scaling)"))
+                .or_insert(0);
+            if *n == 0 {
+                tracing::warn!(
+                    "HIGHRES_IMU mag {origin} is in µG, not gauss (ArduPilot's send_highres_imu \
+                     scales its mG by 1000): read as µG; counted in the summary"
+                );
+            }
+            *n += 1;
+        }
         match parts.mag {
             Ok(Some(s)) if self.imu_lock.current == Some(ImuFamily::Highres) => {
                 let bits = [m.xmag.to_bits(), m.ymag.to_bits(), m.zmag.to_bits()];

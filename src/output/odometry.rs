@@ -102,10 +102,16 @@ pub fn velocity_covariance_body(e: &Estimate) -> Matrix6<f64> {
     m
 }
 
-/// 0–100 from the covariance, −1 when the estimate is not valid (waiting or
-/// aligning). `100 / (1 + (σ_h/2 m)² + (σ_v/0.5 m/s)² + (σ_yaw/5°)²)`.
+/// 0–100 from the covariance, −1 ("failed": ArduPilot's VISO_QUAL_MIN and
+/// PX4's EKF2_EV_QMIN, 0 by default, refuse it) when the estimate is not
+/// valid: waiting, aligning, or dead reckoning before the first GPS fix
+/// (the position is relative to where the IMU started, and jumps when the
+/// origin is set). `100 / (1 + (σ_h/2 m)² + (σ_v/0.5 m/s)² + (σ_yaw/5°)²)`
+/// otherwise, so a dead-reckoning estimate loses quality as its σ grows.
 pub fn quality(e: &Estimate) -> i8 {
-    if matches!(e.mode, NavMode::Waiting | NavMode::Aligning) {
+    if matches!(e.mode, NavMode::Waiting | NavMode::Aligning)
+        || (e.mode == NavMode::DeadReckoning && e.pos_ned_m.is_none())
+    {
         return -1;
     }
     let sh = e.pos_std_ned_m.x.hypot(e.pos_std_ned_m.y);
@@ -299,6 +305,12 @@ mod tests {
         assert_eq!(quality(&e), -1);
         e.mode = NavMode::Navigating;
         assert!(quality(&e) > 50);
+        // Dead reckoning: before the first fix (no origin) refused, after
+        // an outage graded by σ.
+        e.mode = NavMode::DeadReckoning;
+        assert!(quality(&e) > 50);
+        e.pos_ned_m = None;
+        assert_eq!(quality(&e), -1);
     }
 
     #[test]
