@@ -93,10 +93,11 @@ impl LandedState {
     }
 }
 
-/// What the autopilot says of the vehicle: its armed flag (HEARTBEAT) or its
-/// land detector's verdict (EXTENDED_SYS_STATE). One message gives one of
-/// the two; neither carries a time stamp, so `time_us` is the boot time of
-/// the latest time-stamped message before it.
+/// What the autopilot says of the vehicle: its armed flag (HEARTBEAT), its
+/// land detector's verdict (EXTENDED_SYS_STATE) or its navigation origin
+/// (GPS_GLOBAL_ORIGIN). One message gives one of the three; none carries a
+/// time stamp, so `time_us` is the boot time of the latest time-stamped
+/// message before it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VehicleStateSample {
     /// Boot time of the latest time-stamped message, µs.
@@ -105,6 +106,16 @@ pub struct VehicleStateSample {
     pub armed: Option<bool>,
     /// EXTENDED_SYS_STATE `landed_state`.
     pub landed: Option<LandedState>,
+    /// GPS_GLOBAL_ORIGIN: where the autopilot's local NED frame is anchored.
+    pub nav_origin: Option<NavOrigin>,
+}
+
+/// The autopilot's navigation origin (GPS_GLOBAL_ORIGIN, degrees and m MSL).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavOrigin {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub alt_msl_m: f64,
 }
 
 /// The sensor a sample came from, for routing and counting.

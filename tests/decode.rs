@@ -680,6 +680,7 @@ fn the_autopilots_armed_flag_and_land_detector_become_vehicle_states() {
         time_us,
         armed,
         landed,
+        nav_origin: None,
     };
     assert_eq!(
         states,
@@ -739,4 +740,36 @@ fn only_the_autopilot_component_says_whether_the_vehicle_flies() {
         .filter(|s| matches!(s, Sample::Vehicle(_)))
         .collect();
     assert!(vehicle.is_empty(), "{vehicle:?}");
+}
+
+/// GPS_GLOBAL_ORIGIN becomes a vehicle state the estimator anchors its frame
+/// at; said before any time-stamped message (ArduPilot answers the request
+/// on connect at once), it is handed on with the first boot time.
+#[test]
+fn the_autopilots_origin_becomes_a_vehicle_state_even_before_a_boot_time() {
+    let origin = MavMessage::GPS_GLOBAL_ORIGIN(GPS_GLOBAL_ORIGIN_DATA {
+        latitude: -353_632_621,
+        longitude: 1_491_652_374,
+        altitude: 584_090,
+        time_usec: 0,
+    });
+    let msgs = [
+        (1, None, px4_heartbeat()),
+        (1, None, origin.clone()),
+        (1, None, highres(1000, 0x3F)),
+        (1, None, origin),
+    ];
+    let (out, _) = decode(&cfg(""), &msgs);
+    let origins: Vec<(u64, mavnav::sample::NavOrigin)> = samples(&out)
+        .iter()
+        .filter_map(|s| match s {
+            Sample::Vehicle(v) => v.nav_origin.map(|o| (v.time_us, o)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(origins.len(), 2, "{origins:?}");
+    assert!(origins.iter().all(|(t, _)| *t == 1000));
+    let o = origins[0].1;
+    assert!((o.lat_deg + 35.3632621).abs() < 1e-9 && (o.lon_deg - 149.1652374).abs() < 1e-9);
+    assert!((o.alt_msl_m - 584.09).abs() < 1e-9);
 }

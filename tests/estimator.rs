@@ -320,3 +320,57 @@ fn a_heading_corrected_for_declination_keeps_tilt_and_accel_bias_apart() {
     );
     assert!((pitch - tp).abs() < 3.0 * sigma.y);
 }
+
+/// The autopilot's GPS_GLOBAL_ORIGIN becomes the local frame's origin
+/// (`filter.follow_autopilot_origin`): said before the first fix (a
+/// restarted mavnav) or after it, the local position is then relative to
+/// it — one counted jump — while latitude, longitude and altitude stay.
+#[test]
+fn the_local_frame_follows_the_autopilots_origin() {
+    use mavnav::sample::{NavOrigin, VehicleStateSample};
+    let st = zurich_static();
+    // 10 m north and 5 m east of where the vehicle stands, 2 m lower.
+    let origin = NavOrigin {
+        lat_deg: 47.397742 - 10.0 / 111_200.0,
+        lon_deg: 8.545594 - 5.0 / 75_300.0,
+        alt_msl_m: 486.0,
+    };
+    let said = |t_us| {
+        Sample::Vehicle(VehicleStateSample {
+            time_us: t_us,
+            armed: None,
+            landed: None,
+            nav_origin: Some(origin),
+        })
+    };
+    let stream = static_stream(&st, 25.0, 11);
+    let (_, plain) = run(&stream);
+    for at_s in [2.0, 20.0] {
+        let mut samples = stream.clone();
+        let index_at = |s: &[Sample], t_s: f64| {
+            s.iter()
+                .position(|x| x.time_us() >= (t_s * 1e6) as u64)
+                .unwrap()
+        };
+        // Said again 2 s later (as ArduPilot answers a request): no second jump.
+        let k2 = index_at(&samples, at_s + 2.0);
+        samples.insert(k2, said(((at_s + 2.0) * 1e6) as u64));
+        let k = index_at(&samples, at_s);
+        samples.insert(k, said((at_s * 1e6) as u64));
+        let (est, out) = run(&samples);
+        let (a, b) = (plain.last().unwrap(), out.last().unwrap());
+        let p = b.pos_ned_m.unwrap();
+        assert!(
+            (p - Vector3::new(10.0, 5.0, -2.0)).norm() < 0.5,
+            "origin said at {at_s} s: position {p:?} relative to it"
+        );
+        let (la, lb) = (a.lat_lon_alt().unwrap(), b.lat_lon_alt().unwrap());
+        assert!((la.0 - lb.0).abs() * 111_200.0 < 0.5 && (la.1 - lb.1).abs() * 75_300.0 < 0.5);
+        assert!((la.2 - lb.2).abs() < 0.5);
+        assert_eq!(
+            est.counters.autopilot_origin_moves, 1,
+            "one move, at {at_s} s"
+        );
+        assert_eq!(b.reset_counter, a.reset_counter + 1);
+    }
+}

@@ -44,7 +44,7 @@ use std::collections::BTreeSet;
 
 use mavlink::dialects::common::*;
 
-use crate::sample::{AutopilotEstimate, LandedState, Sample, VehicleStateSample};
+use crate::sample::{AutopilotEstimate, LandedState, NavOrigin, Sample, VehicleStateSample};
 use crate::wire::frame::{Frame, message_name};
 use crate::wire::heartbeat::is_autopilot_heartbeat;
 pub use check::Rejected;
@@ -79,6 +79,9 @@ pub struct Decoder {
     last_highres_baro: Option<u32>,
     last_int_mag: Option<[i16; 3]>,
     last_gps_time_usec: Option<u64>,
+    /// The autopilot's origin said before any time-stamped message (as it
+    /// answers a request on connect): handed on with the first boot time.
+    pending_origin: Option<NavOrigin>,
     logged: BTreeSet<&'static str>,
     stats: DecodeStats,
 }
@@ -107,6 +110,7 @@ impl Decoder {
             last_highres_baro: None,
             last_int_mag: None,
             last_gps_time_usec: None,
+            pending_origin: None,
             logged: BTreeSet::new(),
             stats: DecodeStats {
                 autopilot_sysid: (cfg.sysid != 0).then_some(cfg.sysid),
@@ -132,6 +136,7 @@ impl Decoder {
         self.last_highres_baro = None;
         self.last_int_mag = None;
         self.last_gps_time_usec = None;
+        self.pending_origin = None;
     }
 
     /// Decode one CRC-checked frame; samples and estimates go to `out`.
@@ -267,7 +272,22 @@ impl Decoder {
                 self.emit_estimate(autopilot::from_local_position(&m), name, origin, out);
             }
             MavMessage::GPS_GLOBAL_ORIGIN(m) => {
-                self.emit_estimate(autopilot::from_origin(&m), name, origin, out)
+                let o = autopilot::from_origin(&m);
+                if frame.compid == MAV_COMP_ID_AUTOPILOT1
+                    && let Ok(AutopilotEstimate::Origin {
+                        lat_deg,
+                        lon_deg,
+                        alt_msl_m,
+                    }) = o
+                {
+                    let nav = NavOrigin {
+                        lat_deg,
+                        lon_deg,
+                        alt_msl_m,
+                    };
+                    self.vehicle_state(None, None, Some(nav), name, out);
+                }
+                self.emit_estimate(o, name, origin, out)
             }
             // Only the autopilot's own HEARTBEAT (its other components' say
             // nothing of the vehicle, even one that names an autopilot type).
@@ -277,7 +297,7 @@ impl Decoder {
                 let armed = m
                     .base_mode
                     .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-                self.vehicle_state(Some(armed), None, name, out);
+                self.vehicle_state(Some(armed), None, None, name, out);
             }
             MavMessage::EXTENDED_SYS_STATE(_) if frame.compid != MAV_COMP_ID_AUTOPILOT1 => {
                 self.ignore(name, "not from the autopilot's component (1)")
@@ -291,28 +311,38 @@ impl Decoder {
                     MavLandedState::MAV_LANDED_STATE_UNDEFINED => None,
                 };
                 match landed {
-                    Some(l) => self.vehicle_state(None, Some(l), name, out),
+                    Some(l) => self.vehicle_state(None, Some(l), None, name, out),
                     None => self.ignore(name, "landed_state undefined"),
                 }
             }
             _ => {}
         }
+        if self.pending_origin.is_some() && self.clock.latest_boot_us().is_some() {
+            let o = self.pending_origin.take();
+            self.vehicle_state(None, None, o, "GPS_GLOBAL_ORIGIN", out);
+        }
     }
 
-    /// The autopilot's armed flag or landed state, stamped with the boot
-    /// time of the latest time-stamped message (neither carries a time).
+    /// The autopilot's armed flag, landed state or origin, stamped with the
+    /// boot time of the latest time-stamped message (none carries a time).
     fn vehicle_state(
         &mut self,
         armed: Option<bool>,
         landed: Option<LandedState>,
+        nav_origin: Option<NavOrigin>,
         name: &'static str,
         out: &mut impl FnMut(Decoded),
     ) {
+        if nav_origin.is_some() && self.clock.latest_boot_us().is_none() {
+            self.pending_origin = nav_origin;
+            return self.ignore(name, "origin: held until the first boot time");
+        }
         match self.clock.latest_boot_us() {
             Some(time_us) => out(Decoded::Sample(Sample::Vehicle(VehicleStateSample {
                 time_us,
                 armed,
                 landed,
+                nav_origin,
             }))),
             None => self.ignore(
                 name,

@@ -264,6 +264,7 @@ mod tests {
             time_us: (t_s * 1e6) as u64,
             armed,
             landed,
+            nav_origin: None,
         }
     }
 

@@ -19,6 +19,8 @@ pub struct EstimatorCounters {
     pub estimates: u64,
     /// Local-origin moves on long flights (`filter.reanchor_distance_m`).
     pub reanchors: u64,
+    /// Local-origin moves to the autopilot's (`filter.follow_autopilot_origin`).
+    pub autopilot_origin_moves: u64,
     /// The rate of the IMU samples integrated (gaps over 1 s and
     /// non-increasing stamps excluded).
     pub imu_rate: ImuRate,

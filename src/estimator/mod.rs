@@ -62,6 +62,7 @@ pub use setup::process_noise;
 use self::aid::baro::pressure_altitude_m;
 use self::aid::{AidContext, AidEvent, AidInput, AidSources, QuietWindow};
 use self::airborne::Airborne;
+use self::earth::Geodetic;
 use self::estimate::OutputContext;
 use self::filter::Filter;
 use self::init::{HeadingRef, StartClock, StartInputs};
@@ -99,6 +100,8 @@ pub struct Estimator {
     last_reset: Option<ResetReason>,
     /// The too-slow-IMU warning was given (once per run, not per reset).
     warned_slow_imu: bool,
+    /// The autopilot's navigation origin, when it said one.
+    autopilot_origin: Option<Geodetic>,
 }
 
 impl Estimator {
@@ -122,6 +125,7 @@ impl Estimator {
             last_imu_dt_s: 0.0,
             unobservable,
             reset_counter: 0,
+            autopilot_origin: None,
             counters: EstimatorCounters::default(),
             last_reset: None,
             warned_slow_imu: false,
@@ -199,6 +203,10 @@ impl Estimator {
         self.last_mag = None;
         self.last_gps = None;
         self.last_baro_alt_m = None;
+        if reason == ResetReason::AutopilotReboot {
+            // A rebooted autopilot sets and says its origin anew.
+            self.autopilot_origin = None;
+        }
         self.bump_reset_counter();
         self.counters.resets += 1;
         self.last_reset = Some(reason);
@@ -217,7 +225,14 @@ impl Estimator {
             Sample::Baro(s) => self.on_baro(s),
             Sample::Mag(s) => self.on_mag(s),
             Sample::Gps(s) => self.on_gps(s),
-            Sample::Vehicle(v) => self.airborne.on_vehicle_state(v),
+            Sample::Vehicle(v) => {
+                self.airborne.on_vehicle_state(v);
+                if let Some(o) = v.nav_origin {
+                    self.autopilot_origin =
+                        Some(Geodetic::from_deg(o.lat_deg, o.lon_deg, o.alt_msl_m));
+                    self.follow_autopilot_origin();
+                }
+            }
         }
         self.guard_finite();
         None
@@ -378,9 +393,11 @@ impl Estimator {
                         &self.opts,
                     );
                     self.bump_reset_counter();
+                    self.follow_autopilot_origin();
                 }
                 AidEvent::Located => {
-                    if origin::follow_location(&mut self.filter, &self.opts) {
+                    let autopilot_frame = self.in_autopilot_frame();
+                    if origin::follow_location(&mut self.filter, &self.opts, autopilot_frame) {
                         self.counters.reanchors += 1;
                         self.bump_reset_counter();
                     }
@@ -391,6 +408,23 @@ impl Estimator {
                     }
                 }
             }
+        }
+    }
+
+    /// The local frame is (to be) the autopilot's.
+    fn in_autopilot_frame(&self) -> bool {
+        self.opts.filter.follow_autopilot_origin && self.autopilot_origin.is_some()
+    }
+
+    /// Move the frame to the autopilot's origin when it is set elsewhere.
+    fn follow_autopilot_origin(&mut self) {
+        if let (true, Some(o)) = (
+            self.opts.filter.follow_autopilot_origin,
+            self.autopilot_origin,
+        ) && origin::adopt_autopilot_origin(&mut self.filter, o)
+        {
+            self.counters.autopilot_origin_moves += 1;
+            self.bump_reset_counter();
         }
     }
 
@@ -441,6 +475,7 @@ impl Estimator {
         );
         if started.origin_set {
             self.bump_reset_counter();
+            self.follow_autopilot_origin();
         }
         if started.moving {
             self.airborne.on_air_start();

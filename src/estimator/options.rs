@@ -271,6 +271,10 @@ pub struct FilterOptions {
     /// (horizontally), m: the origin's NED axes tilt from the local vertical
     /// by distance / earth radius (0.05° per 5 km); 0 = never.
     pub reanchor_distance_m: f64,
+    /// Anchor the local frame at the autopilot's origin (GPS_GLOBAL_ORIGIN)
+    /// once it says one: ODOMETRY positions are then in the autopilot's own
+    /// frame, across a restart of mavnav too; no re-anchoring while so.
+    pub follow_autopilot_origin: bool,
 }
 
 /// All estimator options.

@@ -1,6 +1,9 @@
-//! The local origin: set at the first good GPS fix, moved to the vehicle on
-//! long flights (re-anchoring). Both change the navigation frame, through the
-//! filter's frame surgery (`filter::surgery`).
+//! The local origin: set at the first good GPS fix, then moved to the
+//! autopilot's own origin (GPS_GLOBAL_ORIGIN) when it says one, so that the
+//! ODOMETRY positions are in the autopilot's frame (a restarted mavnav, or
+//! one that saw another first fix, lands in the same frame); without one,
+//! moved to the vehicle on long flights (re-anchoring). Each changes the
+//! navigation frame, through the filter's frame surgery (`filter::surgery`).
 
 use nalgebra::{Rotation3, Vector3};
 use tracing::info;
@@ -79,19 +82,50 @@ pub fn set_origin(
 
 /// After a fused or rejected fix: gravity and earth rate at the new
 /// location, and, beyond `filter.reanchor_distance_m` from the origin, the
-/// origin moved to the vehicle. True when it moved (a jump to count).
-pub fn follow_location(filter: &mut Filter, o: &EstimatorOptions) -> bool {
+/// origin moved to the vehicle — unless the frame is the autopilot's
+/// (`autopilot_frame`), which stays put as the autopilot's does. True when
+/// it moved (a jump to count).
+pub fn follow_location(filter: &mut Filter, o: &EstimatorOptions, autopilot_frame: bool) -> bool {
     let Some(frame) = filter.frame() else {
         return false;
     };
     let here = frame.to_geodetic(&filter.x().pos_ned_m);
     filter.set_location(here.lat_rad, here.alt_m);
     let far = o.filter.reanchor_distance_m;
-    if far > 0.0 && filter.x().pos_ned_m.xy().norm() > far {
+    if !autopilot_frame && far > 0.0 && filter.x().pos_ned_m.xy().norm() > far {
         reanchor(filter, frame, here);
         return true;
     }
     false
+}
+
+/// Move the local origin to the autopilot's `origin` when the frame is set
+/// and anchored elsewhere (by more than a millimetre). The same surgery as
+/// re-anchoring, about the new origin: latitude, longitude and altitude of
+/// everything are kept, the local position jumps by where the old origin
+/// lies in the new frame. True when it moved (a jump to count).
+pub fn adopt_autopilot_origin(filter: &mut Filter, origin: Geodetic) -> bool {
+    let Some(old) = filter.frame() else {
+        return false;
+    };
+    let p0 = old.to_ned(&origin);
+    if p0.norm() < 1e-3 {
+        return false;
+    }
+    let new = LocalFrame::new(origin);
+    let c = Rotation3::from_matrix_unchecked(old.rot_to(&new));
+    filter.rotate_nav_frame(&c, &p0);
+    filter.set_frame(new, origin.alt_m);
+    info!(
+        lat_deg = origin.lat_rad.to_degrees(),
+        lon_deg = origin.lon_rad.to_degrees(),
+        alt_m = origin.alt_m,
+        shift_n_m = -p0.x,
+        shift_e_m = -p0.y,
+        shift_d_m = -p0.z,
+        "local origin moved to the autopilot's (GPS_GLOBAL_ORIGIN): positions are in its frame"
+    );
+    true
 }
 
 /// Move the local origin to the vehicle (`here`), so that the frame's

@@ -19,16 +19,23 @@ use crate::live::recorder::Recorder;
 use crate::live::report::{LiveReport, SentRecord};
 use crate::live::sender::{Sender, heartbeat, statustext};
 use crate::live::streams::{
-    HIGHRES_FALLBACK_AFTER, HIGHRES_IMU_ID, SCALED_IMU_ID, set_interval, stream_requests,
+    HIGHRES_FALLBACK_AFTER, HIGHRES_IMU_ID, SCALED_IMU_ID, request_message, set_interval,
+    stream_requests,
 };
 use crate::live::timesync::{BootClock, answer};
 use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
 use crate::wire::heartbeat::is_autopilot_heartbeat;
 
-/// HEARTBEAT, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU, TIMESYNC, ESTIMATOR_STATUS,
-/// STATUSTEXT, ODOMETRY (the autopilot's: PX4's loopback echo of ours).
-const LIVE_MSG_IDS: [u32; 8] = [0, 26, 77, 105, 111, 230, 253, 331];
+/// HEARTBEAT, GPS_GLOBAL_ORIGIN, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU,
+/// TIMESYNC, ESTIMATOR_STATUS, STATUSTEXT, ODOMETRY (the autopilot's: PX4's
+/// loopback echo of ours).
+const LIVE_MSG_IDS: [u32; 9] = [0, 49, 26, 77, 105, 111, 230, 253, 331];
+/// GPS_GLOBAL_ORIGIN is asked for (MAV_CMD_REQUEST_MESSAGE) this often until
+/// one comes: the estimator anchors its frame at the autopilot's origin
+/// (`filter.follow_autopilot_origin`), which the autopilot announces only
+/// when it sets it — a mavnav started later must ask.
+const ORIGIN_REQUEST_EVERY: Duration = Duration::from_secs(5);
 
 /// A live run in progress.
 pub(super) struct Session<'a> {
@@ -47,6 +54,9 @@ pub(super) struct Session<'a> {
     /// When HIGHRES_IMU was asked for and none has come yet (the fallback
     /// to SCALED_IMU is asked for after `HIGHRES_FALLBACK_AFTER`).
     highres_awaited: Option<Instant>,
+    /// The autopilot's GPS_GLOBAL_ORIGIN has come (else it is asked for).
+    origin_seen: bool,
+    last_origin_request: Option<Instant>,
     last_mode: Option<NavMode>,
     last_statustext: Option<Instant>,
     /// What one frame makes us send, and the records of the estimates in it.
@@ -90,6 +100,8 @@ impl<'a> Session<'a> {
             autopilot_sysid: None,
             requested: false,
             highres_awaited: None,
+            origin_seen: false,
+            last_origin_request: None,
             last_mode: None,
             last_statustext: None,
             out: Vec::with_capacity(8),
@@ -121,6 +133,7 @@ impl<'a> Session<'a> {
         }
         self.poll_ekf_status();
         self.imu_fallback();
+        self.request_origin();
         let now_seen = self.fusion.seen(self.sender.preset);
         if now_seen.fusion != self.report.fusion.fusion {
             info!(fusion = now_seen.fusion.name(), why = %now_seen.why, "fusion by the autopilot");
@@ -152,6 +165,24 @@ impl<'a> Session<'a> {
                 self.report.stream_requests += 1;
             }
         }
+    }
+
+    /// Ask for the autopilot's GPS_GLOBAL_ORIGIN until one comes.
+    fn request_origin(&mut self) {
+        if self.origin_seen || !self.cfg.output.request_streams {
+            return;
+        }
+        let Some(target) = self.autopilot_sysid else {
+            return;
+        };
+        if self
+            .last_origin_request
+            .is_some_and(|t| t.elapsed() < ORIGIN_REQUEST_EVERY)
+        {
+            return;
+        }
+        self.last_origin_request = Some(Instant::now());
+        let _ = self.link.send(&request_message(target, 49));
     }
 
     /// A new EKF_STATUS_REPORT of the autopilot's, picked up by the link.
@@ -203,6 +234,7 @@ impl<'a> Session<'a> {
             self.clock.reset();
             self.sender.reboot();
             self.requested = false; // re-request the streams
+            self.origin_seen = false; // and the origin
             warn!("autopilot reboot: estimator reset, streams re-requested");
         }
         let c = &self.est.counters;
@@ -240,6 +272,12 @@ impl<'a> Session<'a> {
             }
             MavMessage::SCALED_IMU(m) if Some(frame.sysid) == self.autopilot_sysid => {
                 self.clock.observe(local_us, m.time_boot_ms as u64 * 1000);
+            }
+            MavMessage::GPS_GLOBAL_ORIGIN(_) if from_autopilot => {
+                if !self.origin_seen {
+                    info!("the autopilot's GPS_GLOBAL_ORIGIN came: the local frame follows it");
+                }
+                self.origin_seen = true;
             }
             MavMessage::TIMESYNC(t) => {
                 if let Some(now) = self.clock.boot_now_us(local_us)

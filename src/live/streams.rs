@@ -71,3 +71,20 @@ pub(super) fn set_interval(target: u8, msg_id: u32, rate_hz: f64) -> MavMessage 
         confirmation: 0,
     })
 }
+
+/// MAV_CMD_REQUEST_MESSAGE for `msg_id`, once, to system `target`'s autopilot.
+pub(super) fn request_message(target: u8, msg_id: u32) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: msg_id as f32,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        target_system: target,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
