@@ -6,11 +6,15 @@ A benchmark, not a CI test: it needs an ArduCopter SITL build
 (the build's venv has it). It starts `arducopter` (quad, real time), then
 `mavnav run` on SITL's second serial port (TCP 5762), and flies from the
 first (TCP 5760): GUIDED take-off to 10 m, a 30 s hold, a 20 m square at
-3 m/s, a 30 s hold, LAND. The stream on 5760 carries the simulator's truth
+3 m/s, a fast leg (40 m out and back at 8 m/s), a 30 s hold, then, if asked,
+a hold with a GPS outage (`--gps-outage-s`, SIM_GPS1_ENABLE 0) and a hold
+across a mavnav restart (`--restart-mavnav`: SIGKILL, started again), LAND. The stream on 5760 carries the simulator's truth
 (SIM_STATE, which only this script reads), EKF3's estimate
 (LOCAL_POSITION_NED) and mavnav's ODOMETRY (ArduPilot forwards it), so one
-recording scores all three. Writes OUT/flight.json (and OUT/flight.tlog,
-mavnav.log, arducopter's logs).
+recording scores all three. Writes OUT/flight.json, OUT/flight.png (with
+matplotlib: errors against time, what reset, the track), and OUT/flight.tlog,
+mavnav.log, mavnav_in.tlog: what mavnav received, for `mavnav replay`,
+and arducopter's logs).
 
     python3 harness/ardupilot.py --arducopter PATH/build/sitl/bin/arducopter \
         --mavnav target/release/mavnav --source mavnav --out /tmp/flight
@@ -22,11 +26,14 @@ velocity) from mavnav's ODOMETRY (VISO_TYPE 1, EK3_SRC1_POSXY/VELXY/VELZ 6);
 
 Scores (metres, RMS / max), with the EKF frame tied to the truth over the
 ground time before take-off (a translation: both are NED):
-  vehicle_vs_setpoint_holds  truth vs the commanded position in the holds
+  vehicle_vs_setpoint_holds  truth vs the commanded position in the two plain
+                             holds (each hold, the outage and restart ones too,
+                             in per_hold)
   ekf_vs_truth               EKF3's position vs truth, airborne
   odometry_vs_truth          mavnav's ODOMETRY vs truth, airborne (its own origin, tied the same way)
-and what mavnav said: STATUSTEXTs, its ODOMETRY reset_counter changes, and
-its end-of-run summary (rest seconds, GPS resets) from mavnav.log.
+and what was said: STATUSTEXTs (EKF3's and mavnav's), EKF_STATUS_REPORT
+flag changes, mavnav's ODOMETRY reset_counter changes, and its end-of-run
+summary (rest seconds, GPS resets) from mavnav.log.
 """
 
 import argparse
@@ -107,9 +114,13 @@ class Flight:
         self.odom = []  # (t_wall, x, y, z, reset_counter)
         self.statustext = []
         self.setpoint = None  # (n, e, d) in the EKF frame while holding
-        self.holds = []  # (t_start, t_end, (n, e, d))
+        self.holds = []  # (name, t_start, t_end, (n, e, d))
+        self.segments = []  # (name, t_start, t_end)
+        self.ekf_flags = []  # (t_wall, EKF_STATUS_REPORT flags) at each change
+        self.events = []  # (t_wall, what) the harness did
         self.truth_origin = None
         self.airborne = None  # (t_takeoff, t_land)
+        self.t0 = time.time()
 
     def pump(self, seconds, until=None):
         end = time.time() + seconds
@@ -130,8 +141,11 @@ class Flight:
                 self.ekf.append((now, msg.x, msg.y, msg.z))
             elif t == "ODOMETRY" and msg.get_srcComponent() == 197:
                 self.odom.append((now, msg.x, msg.y, msg.z, msg.reset_counter))
+            elif t == "EKF_STATUS_REPORT":
+                if not self.ekf_flags or self.ekf_flags[-1][1] != msg.flags:
+                    self.ekf_flags.append((now, msg.flags))
             elif t == "STATUSTEXT":
-                self.statustext.append((now, msg.text))
+                self.statustext.append((now, f"{msg.get_srcComponent()}: {msg.text}"))
                 print(f"  STATUSTEXT {msg.get_srcComponent()}: {msg.text}", flush=True)
             if until is not None and until(msg):
                 return msg
@@ -159,12 +173,27 @@ class Flight:
                 return True
         return False
 
-    def hold(self, n, e, d, seconds):
+    def hold(self, name, n, e, d, seconds, during=None):
+        """Hold (n, e, d) for `seconds`; `during(elapsed_s)` is called every 0.5 s."""
+        print(name, flush=True)
         t0 = time.time()
         while time.time() - t0 < seconds:
             self.goto(n, e, d)
             self.pump(0.5)
-        self.holds.append((t0, time.time(), (n, e, d)))
+            if during is not None:
+                during(time.time() - t0)
+        self.holds.append((name, t0, time.time(), (n, e, d)))
+
+    def event(self, what):
+        print(f"  [{time.time() - self.t0:6.1f} s] {what}", flush=True)
+        self.events.append((time.time(), what))
+
+    def set_param(self, name, value):
+        self.m.mav.param_set_send(1, 1, name.encode(), float(value), mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        self.event(f"{name} = {value}")
+
+    def change_speed(self, mps):
+        self.command(mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, mps, -1)
 
 
 def nearest(series, t):
@@ -212,22 +241,109 @@ def score(f):
     off_odom = offset_on_ground(f.odom, f.truth, t_up)
     hold_errs = []
     per_hold = []
-    for a, b, (n, e, d) in f.holds:
+    for name, a, b, (n, e, d) in f.holds:
         errs = []
         for tr in f.truth:
             if a + 5.0 <= tr[0] <= b:  # settled
                 errs.append(math.hypot(tr[1] + off_ekf[0] - n, tr[2] + off_ekf[1] - e))
-        hold_errs += errs
-        per_hold.append({"rms_m": rms(errs), "max_m": max(errs) if errs else None})
+        if name in ("hold 1", "hold 2"):
+            hold_errs += errs
+        per_hold.append({"name": name, "rms_m": rms(errs), "max_m": max(errs) if errs else None})
     ekf = horizontal_errors(f.ekf, f.truth, off_ekf, t_up, t_down)
     odom = horizontal_errors(f.odom, f.truth, off_odom, t_up, t_down)
-    resets = sorted({o[4] for o in f.odom})
+    per_segment = []
+    for name, a, b in f.segments:
+        ee = horizontal_errors(f.ekf, f.truth, off_ekf, a, b)
+        oe = horizontal_errors(f.odom, f.truth, off_odom, a, b)
+        per_segment.append({"name": name, "ekf_rms_m": rms(ee), "ekf_max_m": max(ee) if ee else None,
+                            "odometry_rms_m": rms(oe), "odometry_max_m": max(oe) if oe else None})
+    resets = []
+    for o in f.odom:
+        if not resets or resets[-1][1] != o[4]:
+            resets.append((round(o[0] - f.t0, 1), o[4]))
     return {
         "vehicle_vs_setpoint_holds": {"rms_m": rms(hold_errs), "max_m": max(hold_errs) if hold_errs else None, "per_hold": per_hold},
         "ekf_vs_truth": {"rms_m": rms(ekf), "max_m": max(ekf) if ekf else None, "n": len(ekf)},
         "odometry_vs_truth": {"rms_m": rms(odom), "max_m": max(odom) if odom else None, "n": len(odom)},
-        "odometry_reset_counters": resets,
-    }
+        "per_segment": per_segment,
+        "odometry_reset_counters": sorted({o[4] for o in f.odom}),
+        "odometry_reset_counter_changes": resets,
+    }, off_ekf, off_odom
+
+
+def plot(f, off_ekf, off_odom, path):
+    """Errors against time and the track; skipped with a message without matplotlib."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("no matplotlib: plot skipped (pip install matplotlib)")
+        return
+    t_up, t_down = f.airborne
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(12, 10), gridspec_kw={"height_ratios": [1, 1.3]})
+    top = 0.0
+    for series, off, label, colour in [(f.ekf, off_ekf, "EKF3 vs truth", "C0"),
+                                       (f.odom, off_odom, "mavnav ODOMETRY vs truth", "C1")]:
+        ts, es = [], []
+        for s in series:
+            if t_up - 5 <= s[0] <= t_down + 5:
+                tr = nearest(f.truth, s[0])
+                if tr:
+                    ts.append(s[0] - f.t0)
+                    es.append(math.hypot(s[1] - off[0] - tr[1], s[2] - off[1] - tr[2]))
+        ax.plot(ts, es, label=label, lw=0.8, color=colour)
+        if es:
+            top = max(top, sorted(es)[int(0.99 * (len(es) - 1))])
+    for name, a, b, (n, e, d) in f.holds:
+        ts, es = [], []
+        for tr in f.truth:
+            if a <= tr[0] <= b:
+                ts.append(tr[0] - f.t0)
+                es.append(math.hypot(tr[1] + off_ekf[0] - n, tr[2] + off_ekf[1] - e))
+        ax.plot(ts, es, color="C2", lw=1.2, label="vehicle vs setpoint (holds)" if name == "hold 1" else None)
+        ax.axvspan(a - f.t0, b - f.t0, color="0.9", zorder=-1)
+        ax.text(a - f.t0, 0.0, name, fontsize=7, va="bottom")
+    for name, a, b in f.segments:
+        if not name.startswith("hold"):
+            ax.axvspan(a - f.t0, b - f.t0, color="#ddeeff", zorder=-1)
+            ax.text(a - f.t0, 0.0, name, fontsize=7, va="bottom")
+    ax.set_xlabel("s since the harness started")
+    ax.set_ylabel("horizontal error, m (axis at 1.5 × the 99th percentile)")
+    ax.set_ylim(0.0, max(0.3, 1.5 * top))
+    last = None
+    for o in f.odom:
+        if last is not None and o[4] != last:
+            ax.axvline(o[0] - f.t0, color="r", ls="--", lw=0.8)
+            ax.text(o[0] - f.t0, ax.get_ylim()[1] * 0.9, f"reset_counter {o[4]}", color="r", fontsize=7, rotation=90)
+        last = o[4]
+    for t, what in f.events:
+        ax.axvline(t - f.t0, color="g", ls=":", lw=0.8)
+        ax.text(t - f.t0, ax.get_ylim()[1] * 0.5, what, color="g", fontsize=7, rotation=90)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    for series, off, label, colour in [(f.truth, (0, 0), "truth", "k"), (f.ekf, off_ekf, "EKF3", "C0"),
+                                       (f.odom, off_odom, "mavnav ODOMETRY", "C1")]:
+        pts = [(s[2] - off[1], s[1] - off[0]) for s in series if t_up - 5 <= s[0] <= t_down + 5]
+        ax2.plot([p[0] for p in pts], [p[1] for p in pts], label=label, lw=0.8, color=colour)
+    ax2.set_xlabel("east, m")
+    ax2.set_ylabel("north, m")
+    ax2.set_aspect("equal", adjustable="datalim")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"plot written to {path}")
+
+
+def start_mavnav(a, n):
+    """`mavnav run` on SITL's second serial port; the n-th start logs and records to its own files."""
+    tag = "" if n == 0 else f"_{n + 1}"
+    return subprocess.Popen(
+        [os.path.abspath(a.mavnav), "run", "--connect", f"tcpout:127.0.0.1:{5762 + 10 * a.instance}", "--config", a.config,
+         "--record", os.path.join(a.out, f"mavnav_in{tag}.tlog")],
+        stdout=open(os.path.join(a.out, f"mavnav{tag}.log"), "w"), stderr=subprocess.STDOUT,
+    )
 
 
 def main():
@@ -240,6 +356,16 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--hold-s", type=float, default=30.0)
     ap.add_argument("--square-m", type=float, default=20.0)
+    ap.add_argument("--fast-m", type=float, default=40.0, help="the fast leg's length, out and back (0: none)")
+    ap.add_argument("--fast-mps", type=float, default=8.0)
+    ap.add_argument("--gps-outage-s", type=float, default=0.0,
+                    help="a hold with the GPS off (SIM_GPS1_ENABLE 0) for this long, then 15 s with it back")
+    ap.add_argument("--restart-mavnav", action="store_true",
+                    help="a hold at the square's far corner across a mavnav restart in flight (SIGKILL, 2 s, started again)")
+    ap.add_argument("--instance", type=int, default=0,
+                    help="SITL instance (-I): its ports are 5760 + 10·I and 5762 + 10·I, so flights can run side by side")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="an ArduPilot parameter over the harness's set (repeatable)")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     ardupilot_root = os.path.abspath(os.path.join(os.path.dirname(a.arducopter), "../../.."))
@@ -247,22 +373,24 @@ def main():
     params = dict(PARAMS["common"], **PARAMS[a.source])
     if a.sensors == "realistic":
         params.update(PARAMS["realistic"])
+    for kv in a.param:
+        k, _, v = kv.partition("=")
+        params[k.strip()] = float(v)
     with open(parm, "w") as p:
         for k, v in params.items():
             p.write(f"{k} {v}\n")
     defaults = os.path.join(ardupilot_root, "Tools/autotest/default_params/copter.parm") + "," + parm
     sitl = subprocess.Popen(
-        [os.path.abspath(a.arducopter), "--model", "quad", "--speedup", "1", "-w", "-I0", "--defaults", defaults],
+        [os.path.abspath(a.arducopter), "--model", "quad", "--speedup", "1", "-w", f"-I{a.instance}", "--defaults", defaults],
         cwd=a.out, stdout=open(os.path.join(a.out, "arducopter.log"), "w"), stderr=subprocess.STDOUT,
     )
     mavnav = None
+    starts = 0
     try:
-        conn = mavutil.mavlink_connection("tcp:127.0.0.1:5760", source_system=255, retries=60)
+        conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{5760 + 10 * a.instance}", source_system=255, retries=60)
         conn.wait_heartbeat(timeout=60)
-        mavnav = subprocess.Popen(
-            [os.path.abspath(a.mavnav), "run", "--connect", "tcpout:127.0.0.1:5762", "--config", a.config],
-            stdout=open(os.path.join(a.out, "mavnav.log"), "w"), stderr=subprocess.STDOUT,
-        )
+        mavnav = start_mavnav(a, starts)
+        starts += 1
         log = open(os.path.join(a.out, "flight.tlog"), "wb")
         f = Flight(conn, log)
         for msg_id, hz in [(108, 50), (32, 20), (245, 2), (193, 5)]:
@@ -288,16 +416,47 @@ def main():
             p = f.ekf_pos()
             if p and p[2] < -9.5:
                 break
+        f.segments.append(("take-off", t_up, time.time()))
         home = f.ekf_pos()
         n0, e0 = (home[0], home[1]) if home else (0.0, 0.0)
         d0 = -10.0
-        print("hold 1", flush=True)
-        f.hold(n0, e0, d0, a.hold_s)
+        f.hold("hold 1", n0, e0, d0, a.hold_s)
         s = a.square_m
+        seg = time.time()
         for dn, de in [(s, 0), (s, s), (0, s), (0, 0)]:
             f.fly_to(n0 + dn, e0 + de, d0)
-        print("hold 2", flush=True)
-        f.hold(n0, e0, d0, a.hold_s)
+        f.segments.append(("square", seg, time.time()))
+        if a.fast_m > 0:
+            seg = time.time()
+            f.change_speed(a.fast_mps)
+            f.fly_to(n0 + a.fast_m, e0, d0, tol=1.0)
+            f.fly_to(n0, e0, d0, tol=0.5)
+            f.change_speed(params["WPNAV_SPEED"] / 100.0)
+            f.segments.append(("fast leg", seg, time.time()))
+        f.hold("hold 2", n0, e0, d0, a.hold_s)
+        if a.gps_outage_s > 0:
+            f.set_param("SIM_GPS1_ENABLE", 0)
+            f.hold("GPS outage", n0, e0, d0, a.gps_outage_s)
+            f.set_param("SIM_GPS1_ENABLE", 1)
+            f.hold("after the outage", n0, e0, d0, 15.0)
+        if a.restart_mavnav:
+            # Away from the origin, so that a restarted mavnav that took a
+            # new origin would show as a jump.
+            f.fly_to(n0 + s, e0 + s, d0)
+
+            def restart(elapsed, state={"done": False}):
+                nonlocal mavnav, starts
+                if not state["done"] and elapsed >= 5.0:
+                    state["done"] = True
+                    mavnav.kill()
+                    mavnav.wait(10)
+                    f.event("mavnav killed")
+                    f.pump(2.0)
+                    mavnav = start_mavnav(a, starts)
+                    starts += 1
+                    f.event("mavnav started again")
+            f.hold("mavnav restart", n0 + s, e0 + s, d0, 45.0, during=restart)
+            f.fly_to(n0, e0, d0)
         conn.set_mode("LAND")
         start = time.time()
         t_down = None
@@ -309,13 +468,18 @@ def main():
         f.airborne = (t_up + 3.0, (t_down or time.time()) - 6.0)
         f.pump(3.0)
         log.close()
+        scores, off_ekf, off_odom = score(f)
         result = {
             "source": a.source,
             "sensors": a.sensors,
             "params": params,
-            "scores": score(f),
-            "statustext": [t for _, t in f.statustext],
+            "scores": scores,
+            "statustext": [[round(t - f.t0, 1), x] for t, x in f.statustext],
+            "ekf_status_flags": [[round(t - f.t0, 1), hex(x)] for t, x in f.ekf_flags],
+            "events": [[round(t - f.t0, 1), x] for t, x in f.events],
+            "landed": t_down is not None,
         }
+        plot(f, off_ekf, off_odom, os.path.join(a.out, "flight.png"))
     finally:
         if mavnav is not None:
             mavnav.send_signal(signal.SIGINT)
