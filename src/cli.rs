@@ -61,6 +61,10 @@ pub enum Command {
         /// (ATTITUDE / LOCAL_POSITION_NED) recorded in the tlog.
         #[arg(long)]
         compare: bool,
+        /// Also write the summary as JSON (preset, autopilot, GPS latency,
+        /// IMU rate, rest seconds, resets, per-source counts).
+        #[arg(long, value_name = "PATH")]
+        summary_json: Option<PathBuf>,
     },
     /// The main job: the mock autopilot and mavnav on UDP loopback, a live
     /// status line, and a score table against the simulator's truth.

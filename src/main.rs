@@ -29,9 +29,24 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             out,
             raw,
             compare,
+            summary_json,
         } => {
             let report = mavnav::replay::run_replay(file, &cfg, *raw, out.as_deref(), *compare)?;
             print!("{report}");
+            if let Some(p) = summary_json {
+                mavnav::output::summary_json::SummaryJson::new(
+                    "replay",
+                    file.display().to_string(),
+                    cli.config.as_ref().map(|c| c.display().to_string()),
+                    report.summary.decode.autopilot_family.clone(),
+                    &cfg.estimator_options(),
+                    &report.counters,
+                    &report.aid,
+                    (report.gps_resets, report.baro_resets, report.reboots),
+                )
+                .write(p)?;
+                println!("summary written to {}", p.display());
+            }
             if let Some(o) = out {
                 println!("estimates written to {}", o.display());
             }

@@ -430,3 +430,35 @@ fn without_gps_the_loose_inclinometer_stays_out_of_banked_turns() {
     assert!(tilt.rejected <= 5, "{tilt:?}");
     assert!(r.tilt_rms_deg < 0.65, "tilt {}", r.tilt_rms_deg);
 }
+
+/// `replay --summary-json`: the mock survey's summary names the preset and
+/// the autopilot, and its rest seconds stay within the 51 s the survey
+/// spends on the ground (the live-path issue's bound).
+#[test]
+fn the_json_summary_of_the_survey_says_preset_autopilot_and_rest() {
+    let rec = recorded(&Scenario::load("survey").unwrap(), Flavour::Px4);
+    let json = rec.dir.path().join("summary.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mavnav"))
+        .args(["--config", "px4", "replay"])
+        .arg(&rec.tlog)
+        .arg("--summary-json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["command"], "replay");
+    assert_eq!(v["preset"], "px4");
+    assert_eq!(v["autopilot"], "PX4");
+    let rest = v["rest_s"].as_f64().unwrap();
+    assert!((40.0..=51.0).contains(&rest), "rest {rest} s");
+    assert!((v["imu_rate_hz"].as_f64().unwrap() - 200.0).abs() < 5.0);
+    assert!(v["aid"]["gps_pos"]["fused"].as_u64().unwrap() > 100);
+    assert_eq!(v["estimator_resets"], 0);
+    assert!(v["gps_latency_ms"].is_number());
+}

@@ -25,6 +25,8 @@ pub struct DecodeStats {
     /// How GPS times were put on the boot clock.
     pub gps_time: BTreeMap<GpsTimeSource, u64>,
     pub autopilot_sysid: Option<u8>,
+    /// The autopilot family its HEARTBEAT names ("ArduPilot", "PX4", …).
+    pub autopilot_family: Option<String>,
     /// The IMU message family in use at the end.
     pub imu_source: Option<&'static str>,
     pub unix_resyncs: u64,

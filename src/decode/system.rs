@@ -10,7 +10,7 @@ use mavlink::dialects::common::{HEARTBEAT_DATA, SYSTEM_TIME_DATA};
 use super::messages::is_decoded;
 use super::stats::{DecodeStats, FrameOrigin};
 use crate::wire::frame::Frame;
-use crate::wire::heartbeat::is_autopilot_heartbeat;
+use crate::wire::heartbeat::{autopilot_family, is_autopilot_heartbeat};
 
 #[derive(Debug, Clone)]
 pub(super) struct SystemFilter {
@@ -36,6 +36,21 @@ impl SystemFilter {
         stats: &mut DecodeStats,
     ) -> bool {
         let autopilot_hb = is_autopilot_heartbeat(frame);
+        let accepted = self.pick(frame, autopilot_hb, name, origin, stats);
+        if accepted && autopilot_hb && stats.autopilot_family.is_none() {
+            stats.autopilot_family = autopilot_family(frame);
+        }
+        accepted
+    }
+
+    fn pick(
+        &mut self,
+        frame: &Frame,
+        autopilot_hb: bool,
+        name: &'static str,
+        origin: FrameOrigin,
+        stats: &mut DecodeStats,
+    ) -> bool {
         match self.sysid {
             Some(id) if id == frame.sysid => {
                 if autopilot_hb && self.provisional {

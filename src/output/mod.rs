@@ -7,3 +7,4 @@ pub mod odometry;
 pub mod options;
 pub mod output_file;
 pub mod samples_csv;
+pub mod summary_json;

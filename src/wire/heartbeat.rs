@@ -18,3 +18,17 @@ pub fn is_autopilot_heartbeat(frame: &Frame) -> bool {
     let byte = |i: usize| p.get(i).copied().unwrap_or(0); // MAVLink 2 trims trailing zeros
     frame.msgid == HEARTBEAT_DATA::ID && byte(5) != MAV_AUTOPILOT_INVALID && byte(4) != MAV_TYPE_GCS
 }
+
+/// The autopilot family an autopilot HEARTBEAT names (its `autopilot` byte),
+/// for summaries: "ArduPilot", "PX4", or the MAV_AUTOPILOT number.
+pub fn autopilot_family(frame: &Frame) -> Option<String> {
+    if !is_autopilot_heartbeat(frame) {
+        return None;
+    }
+    let ap = frame.payload().get(5).copied().unwrap_or(0);
+    Some(match ap {
+        3 => "ArduPilot".to_string(),
+        12 => "PX4".to_string(),
+        n => format!("MAV_AUTOPILOT {n}"),
+    })
+}
