@@ -180,6 +180,9 @@ pub enum Command {
         /// Write every received frame to this tlog (replay it with `mavnav replay`).
         #[arg(long, value_name = "FILE")]
         record: Option<std::path::PathBuf>,
+        /// Write the end-of-run summary as JSON here (on SIGINT/SIGTERM too).
+        #[arg(long, value_name = "PATH")]
+        summary_json: Option<PathBuf>,
     },
 }
 

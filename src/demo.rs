@@ -108,6 +108,7 @@ pub async fn run_demo_with(
             record_sent: o.record_covariance,
             record: o.record.clone(),
             stop_on_signals: false,
+            summary_json: None,
         },
     )
     .await?;

@@ -204,6 +204,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             sysid,
             duration,
             record,
+            summary_json,
         } => {
             let mut cfg = cfg.clone();
             if let Some(id) = sysid {
@@ -218,6 +219,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                     status_to_stderr: true,
                     record: record.clone(),
                     stop_on_signals: true,
+                    summary_json: summary_json
+                        .clone()
+                        .map(|p| (p, cli.config.as_ref().map(|c| c.display().to_string()))),
                     ..Default::default()
                 },
             ))?;

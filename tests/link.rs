@@ -241,8 +241,8 @@ async fn tcpout_keeps_retrying_until_the_peer_appears() {
 }
 
 /// SIGTERM (systemd's stop) and SIGINT (Ctrl-C) end `mavnav run` cleanly:
-/// exit 0, the end-of-run summary on stdout, the recording closed; the log
-/// into a pipe carries no colour codes.
+/// exit 0, the end-of-run summary on stdout and in `--summary-json`, the
+/// recording closed; the log into a pipe carries no colour codes.
 #[cfg(unix)]
 #[test]
 fn run_stops_cleanly_on_sigterm_and_sigint() {
@@ -250,9 +250,12 @@ fn run_stops_cleanly_on_sigterm_and_sigint() {
     for signal in ["TERM", "INT"] {
         let dir = tempfile::tempdir().unwrap();
         let rec = dir.path().join("in.tlog");
+        let json = dir.path().join("summary.json");
         let child = Command::new(env!("CARGO_BIN_EXE_mavnav"))
             .args(["run", "--connect", "udpin:127.0.0.1:0", "--record"])
             .arg(&rec)
+            .arg("--summary-json")
+            .arg(&json)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -285,5 +288,12 @@ fn run_stops_cleanly_on_sigterm_and_sigint() {
             !stderr.contains('\x1b'),
             "no colour codes into a file or pipe"
         );
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(
+            v["command"], "run",
+            "SIG{signal}: the JSON summary is written"
+        );
+        assert_eq!(v["estimates"], 0);
     }
 }

@@ -56,6 +56,9 @@ pub struct RunLimits {
     /// Stop cleanly on SIGINT and SIGTERM: flush the recording, write the
     /// summary, return (so `run` exits 0 under systemd and Ctrl-C).
     pub stop_on_signals: bool,
+    /// Write the end-of-run summary as JSON here (`run --summary-json`),
+    /// with what `--config` named.
+    pub summary_json: Option<(std::path::PathBuf, Option<String>)>,
 }
 
 /// SIGINT and SIGTERM as streams (registered once, so a signal that comes
@@ -151,5 +154,24 @@ pub async fn run_live(
         sl.show(&s.report.status_line());
         sl.finish();
     }
-    Ok(s.finish())
+    let (report, counters) = s.finish();
+    if let Some((path, config)) = &limits.summary_json {
+        let autopilot = report.autopilot.map(|p| match p {
+            crate::output::odometry::FramePreset::Px4 => "PX4".to_string(),
+            crate::output::odometry::FramePreset::ArduPilot => "ArduPilot".to_string(),
+        });
+        crate::output::summary_json::SummaryJson::new(
+            "run",
+            url.to_string(),
+            config.clone(),
+            autopilot,
+            &cfg.estimator_options(),
+            &counters,
+            &report.aid,
+            (report.gps_resets, report.baro_resets, report.reboots),
+        )
+        .write(path)?;
+        tracing::info!(path = %path.display(), "summary written (JSON)");
+    }
+    Ok(report)
 }

@@ -12,7 +12,7 @@ use tracing::{info, warn};
 
 use crate::config::Config;
 use crate::decode::options::ImuSource;
-use crate::estimator::{Estimator, NavMode, ResetReason};
+use crate::estimator::{Estimator, EstimatorCounters, NavMode, ResetReason};
 use crate::link::{Link, LinkUrl, Received};
 use crate::live::autopilot_fusion::FusionMonitor;
 use crate::live::recorder::Recorder;
@@ -404,7 +404,9 @@ impl<'a> Session<'a> {
 
     /// The summary at the end: the last word on fusion, the aiding
     /// sources, resets and rest.
-    pub(super) fn finish(mut self) -> LiveReport {
+    /// The end of the run: the report, and the estimator's counters (for
+    /// the JSON summary).
+    pub(super) fn finish(mut self) -> (LiveReport, EstimatorCounters) {
         self.report.autopilot = self.sender.preset;
         self.poll_ekf_status();
         let Session {
@@ -424,6 +426,6 @@ impl<'a> Session<'a> {
         report.gps_resets = est.gps_resets();
         report.baro_resets = est.baro_resets();
         report.rest = crate::replay::rest_line(&est.counters);
-        report
+        (report, est.counters)
     }
 }
