@@ -423,6 +423,35 @@ fn gps_unix_time_is_mapped_with_system_time() {
 }
 
 #[test]
+fn system_time_beyond_2100_is_counted_and_not_used() {
+    // A SYSTEM_TIME whose time_unix_usec is garbage (≥ 2^63 overflowed the
+    // offset arithmetic) is counted as rejected; the GPS fix after it is put
+    // on the boot clock by its arrival, not by the garbage offset.
+    let garbage = |t: u64| {
+        MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+            time_unix_usec: t,
+            time_boot_ms: 50_000,
+        })
+    };
+    let gps = MavMessage::GPS_RAW_INT(gps_raw(1_699_999_999_000_000));
+    let msgs = [
+        (1, None, px4_heartbeat()),
+        (1, Some(1_700_000_000_000_000), garbage(u64::MAX)),
+        (1, Some(1_700_000_000_000_000), garbage(1 << 63)),
+        (1, Some(1_700_000_000_300_000), gps),
+    ];
+    let (out, stats) = decode(&cfg(""), &msgs);
+    let r = Rejected {
+        field: "time_unix_usec",
+        why: "beyond 2100-01-01: not a UNIX time",
+    };
+    assert_eq!(stats.rejected.get(&("SYSTEM_TIME", r)), Some(&2));
+    assert_eq!(first_gps(&out).time_us, 50_300_000);
+    assert_eq!(stats.gps_time.get(&GpsTimeSource::Arrival), Some(&1));
+    assert_eq!(stats.unix_resyncs, 0);
+}
+
+#[test]
 fn gps_unix_time_without_system_time_uses_arrival() {
     // A baro sample at boot 50 s arrived at UNIX 1_700_000_000 s; the fix
     // arrives 0.3 s later: boot 50.3 s.

@@ -12,12 +12,29 @@
 //!
 //! GPS `time_usec` is boot time on PX4 and UNIX time on ArduPilot. A boot
 //! clock never reaches [`UNIX_THRESHOLD_US`] (1e15 µs ≈ 31.7 years of uptime;
-//! as UNIX time it is 2001-09-09), so anything above is UNIX time.
+//! as UNIX time it is 2001-09-09), so anything above is UNIX time — up to
+//! [`UNIX_MAX_US`] (2100-01-01): beyond it a stamp is garbage (a corrupt or
+//! uninitialised field), not a time, and is never mapped.
+//!
+//! Every field is a `u64` from the wire, so any value can arrive: the
+//! offsets and their differences are computed in `i128` (no `u64`
+//! difference overflows it), and a boot time that does not fit a `u64` is
+//! no boot time.
+
+use super::check::Rejected;
 
 /// `time_usec` at or above this is UNIX time, below is boot time.
 pub const UNIX_THRESHOLD_US: u64 = 1_000_000_000_000_000;
+/// UNIX time beyond this (2100-01-01T00:00:00Z, µs) is not a time but garbage.
+pub const UNIX_MAX_US: u64 = 4_102_444_800_000_000;
 /// A new SYSTEM_TIME pairing that moves the UNIX offset by more than this re-syncs it.
 pub const UNIX_RESYNC_US: i64 = 10_000;
+
+/// Why a SYSTEM_TIME's UNIX time was not used.
+pub const UNIX_TIME_BEYOND_2100: Rejected = Rejected {
+    field: "time_unix_usec",
+    why: "beyond 2100-01-01: not a UNIX time",
+};
 
 /// Where a GPS boot time came from (reported in the summary).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -33,8 +50,8 @@ pub enum GpsTimeSource {
 /// Boot-time mappings of one autopilot.
 #[derive(Debug, Clone, Default)]
 pub struct Clock {
-    unix_minus_boot_us: Option<i64>,
-    arrival_minus_boot_us: Option<i64>,
+    unix_minus_boot_us: Option<i128>,
+    arrival_minus_boot_us: Option<i128>,
     /// The latest boot time a message carried, µs.
     latest_boot_us: Option<u64>,
     /// How many times the UNIX offset was re-synced (after the first).
@@ -53,30 +70,35 @@ impl Clock {
     pub fn saw_boot_time(&mut self, boot_us: u64, arrival_unix_us: Option<u64>) {
         self.latest_boot_us = Some(boot_us);
         if let Some(a) = arrival_unix_us {
-            self.arrival_minus_boot_us = Some(a as i64 - boot_us as i64);
+            self.arrival_minus_boot_us = Some(a as i128 - boot_us as i128);
         }
     }
 
     /// A SYSTEM_TIME pairing. `time_unix_usec == 0` means the autopilot does
-    /// not know UNIX time yet.
+    /// not know UNIX time yet; one beyond [`UNIX_MAX_US`] is garbage: not
+    /// used, and the caller counts the [`Rejected`] (its boot time is still
+    /// a boot time).
     pub fn system_time(
         &mut self,
         time_unix_usec: u64,
         time_boot_ms: u32,
         arrival_unix_us: Option<u64>,
-    ) {
+    ) -> Result<(), Rejected> {
         let boot_us = time_boot_ms as u64 * 1000;
         self.saw_boot_time(boot_us, arrival_unix_us);
         if time_unix_usec < UNIX_THRESHOLD_US {
-            return;
+            return Ok(());
         }
-        let off = time_unix_usec as i64 - boot_us as i64;
+        if time_unix_usec > UNIX_MAX_US {
+            return Err(UNIX_TIME_BEYOND_2100);
+        }
+        let off = time_unix_usec as i128 - boot_us as i128;
         match self.unix_minus_boot_us {
             None => {
                 tracing::debug!("SYSTEM_TIME: UNIX − boot = {off} µs");
                 self.unix_minus_boot_us = Some(off);
             }
-            Some(cur) if (off - cur).abs() > UNIX_RESYNC_US => {
+            Some(cur) if (off - cur).abs() > UNIX_RESYNC_US as i128 => {
                 self.unix_resyncs += 1;
                 tracing::info!(
                     "SYSTEM_TIME: UNIX − boot offset moved by {} µs; re-synced",
@@ -86,9 +108,12 @@ impl Clock {
             }
             Some(_) => {}
         }
+        Ok(())
     }
 
     /// Boot time of a GPS `time_usec`, or `None` when it cannot be mapped yet.
+    /// A `time_usec` beyond [`UNIX_MAX_US`] is no stamp (as 0 is): the fix
+    /// is put at its arrival.
     pub fn gps_to_boot(
         &self,
         time_usec: u64,
@@ -98,15 +123,14 @@ impl Clock {
             return Some((time_usec, GpsTimeSource::Boot));
         }
         if time_usec != 0
+            && time_usec <= UNIX_MAX_US
             && let Some(off) = self.unix_minus_boot_us
+            && let Some(boot) = boot_time(time_usec, off)
         {
-            let boot = time_usec as i64 - off;
-            if boot >= 0 {
-                return Some((boot as u64, GpsTimeSource::UnixViaSystemTime));
-            }
+            return Some((boot, GpsTimeSource::UnixViaSystemTime));
         }
-        let boot = arrival_unix_us? as i64 - self.arrival_minus_boot_us?;
-        (boot >= 0).then_some((boot as u64, GpsTimeSource::Arrival))
+        let boot = boot_time(arrival_unix_us?, self.arrival_minus_boot_us?)?;
+        Some((boot, GpsTimeSource::Arrival))
     }
 
     /// The boot time of the latest time-stamped message (what a message
@@ -115,6 +139,12 @@ impl Clock {
     pub fn latest_boot_us(&self) -> Option<u64> {
         self.latest_boot_us
     }
+}
+
+/// `other − (other − boot)`: the boot time of a time on another clock, when
+/// it is one (not before boot, and within a `u64`).
+fn boot_time(other_us: u64, other_minus_boot_us: i128) -> Option<u64> {
+    u64::try_from(other_us as i128 - other_minus_boot_us).ok()
 }
 
 #[cfg(test)]
@@ -134,11 +164,11 @@ mod tests {
     fn unix_gps_is_mapped_with_system_time() {
         let mut c = Clock::default();
         // Boot 10 s ↔ UNIX 1_700_000_000 s.
-        c.system_time(1_700_000_000_000_000, 10_000, None);
+        c.system_time(1_700_000_000_000_000, 10_000, None).unwrap();
         let (boot, src) = c.gps_to_boot(1_700_000_002_500_000, None).unwrap();
         assert_eq!((boot, src), (12_500_000, GpsTimeSource::UnixViaSystemTime));
         // 1 ms of jitter does not move the mapping.
-        c.system_time(1_700_000_001_001_000, 11_000, None);
+        c.system_time(1_700_000_001_001_000, 11_000, None).unwrap();
         assert_eq!(
             c.gps_to_boot(1_700_000_002_500_000, None).unwrap().0,
             12_500_000
@@ -155,5 +185,52 @@ mod tests {
             Clock::default().gps_to_boot(1_699_999_999_000_000, None),
             None
         );
+    }
+
+    #[test]
+    fn garbage_unix_time_is_rejected_without_overflow() {
+        let mut c = Clock::default();
+        // Beyond 2100: not a UNIX time; nothing mapped, no overflow (this
+        // runs with overflow checks on).
+        for garbage in [u64::MAX, 1 << 63, UNIX_MAX_US + 1] {
+            assert_eq!(
+                c.system_time(garbage, 10_000, Some(garbage)),
+                Err(UNIX_TIME_BEYOND_2100)
+            );
+            assert_eq!(c.unix_resyncs, 0);
+            assert_eq!(c.gps_to_boot(1_700_000_002_500_000, None), None);
+        }
+        // The boot time of such a message is still a boot time.
+        assert_eq!(c.latest_boot_us(), Some(10_000_000));
+        // A normal value maps as before.
+        c.system_time(1_700_000_000_000_000, 10_000, None).unwrap();
+        assert_eq!(
+            c.gps_to_boot(1_700_000_002_500_000, None),
+            Some((12_500_000, GpsTimeSource::UnixViaSystemTime))
+        );
+        assert_eq!(c.unix_resyncs, 0);
+    }
+
+    #[test]
+    fn garbage_stamps_never_overflow_the_mappings() {
+        let mut c = Clock::default();
+        c.system_time(1_700_000_000_000_000, 10_000, Some(0))
+            .unwrap();
+        for t in [u64::MAX, 1 << 63, (1 << 63) - 1, 0, 1] {
+            for a in [u64::MAX, 1 << 63, 0, 1] {
+                c.saw_boot_time(t, Some(a));
+                for g in [u64::MAX, 1 << 63, UNIX_MAX_US, 1] {
+                    let _ = c.gps_to_boot(g, Some(a));
+                }
+            }
+        }
+        // A GPS time beyond 2100 is no stamp: the fix is put at its arrival.
+        c.saw_boot_time(3_000_000, Some(1_700_000_000_000_000));
+        assert_eq!(
+            c.gps_to_boot(u64::MAX, Some(1_700_000_000_200_000)),
+            Some((3_200_000, GpsTimeSource::Arrival))
+        );
+        // An arrival before boot on the mapping: no boot time.
+        assert_eq!(c.gps_to_boot(0, Some(1)), None);
     }
 }

@@ -191,7 +191,9 @@ impl Decoder {
         }
         match msg {
             MavMessage::SYSTEM_TIME(m) => {
-                self.clock.system_time(m.time_unix_usec, m.time_boot_ms, a);
+                if let Err(r) = self.clock.system_time(m.time_unix_usec, m.time_boot_ms, a) {
+                    self.reject(name, r, origin);
+                }
                 self.stats.unix_resyncs = self.clock.unix_resyncs;
             }
             MavMessage::HIGHRES_IMU(m) => self.highres(&m, name, origin, out),
