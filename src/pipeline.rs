@@ -367,6 +367,13 @@ impl fmt::Display for Summary {
             t.forced,
             t.reboots
         )?;
+        if t.unconfirmed_jumps.iter().any(|&n| n > 0) {
+            writeln!(
+                f,
+                "  stamps jumped ahead or back, not confirmed by the samples after them (dropped, no gap or reboot): {}",
+                per_kind(&t.unconfirmed_jumps)
+            )?;
+        }
         writeln!(f, "  samples (boot time, s):")?;
         writeln!(
             f,

@@ -10,6 +10,17 @@
 //!   is an autopilot reboot: everything buffered is released, a
 //!   [`TimelineEvent::Reboot`] follows, and the buffer starts over. (GPS times
 //!   are mapped, not stamped by the boot clock, so they never signal a reboot.)
+//! - but one stamp is no proof: a sample that far behind, or more than
+//!   [`SUSPECT_AHEAD_US`] ahead of the newest time, is held as a suspect
+//!   (with whatever else comes at its very stamp: the other samples of its
+//!   message, a vehicle state stamped with it) until a later sample says
+//!   where the stream is. One more independently stamped sample away from
+//!   the old stream confirms it: the held samples go on as above (a gap, or
+//!   a reboot). A sample of a held sensor that continues the old stream
+//!   refutes it: the held samples are dropped and counted (a corrupt stamp
+//!   would otherwise cost an estimator reset for the gap and another for the
+//!   "reboot" back, and seconds of estimates). Samples of other sensors in
+//!   the old stream pass meanwhile, as they would have.
 //!
 //! The buffer is preallocated ([`CAPACITY`] samples); a full buffer releases
 //! its oldest sample early (counted) rather than grow. No allocation per sample.
@@ -20,6 +31,13 @@ use crate::sample::{PerKind, Sample, SensorKind};
 
 /// Samples held at most (2 s at ~1 kHz of IMU, plus the slower sensors).
 pub const CAPACITY: usize = 4096;
+/// A stamp more than this ahead of the newest one is a suspect, µs: the
+/// estimator's `MAX_IMU_GAP_S` (a shorter gap it integrates, a longer one
+/// resets it, so only those need confirming).
+pub const SUSPECT_AHEAD_US: u64 = 1_000_000;
+/// Samples held with a suspect at most (its message's other samples and
+/// vehicle states at its stamp); more at that one stamp confirm it.
+const HELD_CAPACITY: usize = 16;
 
 /// What comes out, in order.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,6 +62,9 @@ pub struct TimelineStats {
     /// Released before their window ran out because the buffer was full.
     pub forced: u64,
     pub reboots: u64,
+    /// Dropped: their stamp jumped ahead or back of the stream and the
+    /// samples after them did not confirm it.
+    pub unconfirmed_jumps: PerKind<u64>,
 }
 
 impl TimelineStats {
@@ -51,6 +72,27 @@ impl TimelineStats {
     pub fn per_kind(counts: &PerKind<u64>) -> impl Iterator<Item = (SensorKind, u64)> + '_ {
         SensorKind::ALL.iter().map(move |&k| (k, counts[k.index()]))
     }
+}
+
+/// A stamp away from the stream, awaiting the samples after it.
+#[derive(Debug, Clone, Copy)]
+struct Suspect {
+    time_us: u64,
+    /// Behind the stream (a reboot when confirmed), else ahead (a gap).
+    behind: bool,
+}
+
+/// What a sample says about the suspect.
+enum Verdict {
+    /// At the suspect's very stamp (its own message, or stamped with it):
+    /// held with it, no evidence either way.
+    Hold,
+    /// Away from the old stream: the stream moved.
+    Confirmed,
+    /// A held sensor continues the old stream: the suspect was a bad stamp.
+    Refuted,
+    /// Another sensor in the old stream: passes, the question stays open.
+    Undecided,
 }
 
 pub struct Timeline {
@@ -62,6 +104,12 @@ pub struct Timeline {
     last_released_us: Option<u64>,
     last_released_per_kind: PerKind<Option<u64>>,
     logged_late: PerKind<bool>,
+    suspect: Option<Suspect>,
+    /// The suspect and the samples held with it, in arrival order
+    /// (preallocated: [`HELD_CAPACITY`]).
+    held: Vec<Sample>,
+    /// The unconfirmed jump was logged: [ahead, behind].
+    logged_unconfirmed: [bool; 2],
     stats: TimelineStats,
 }
 
@@ -86,6 +134,9 @@ impl Timeline {
             last_released_us: None,
             last_released_per_kind: [None; SensorKind::COUNT],
             logged_late: [false; SensorKind::COUNT],
+            suspect: None,
+            held: Vec::with_capacity(HELD_CAPACITY),
+            logged_unconfirmed: [false; 2],
             stats: TimelineStats::default(),
         }
     }
@@ -96,13 +147,99 @@ impl Timeline {
 
     /// Add one sample; whatever is due is released to `out`.
     pub fn push(&mut self, s: Sample, out: &mut impl FnMut(TimelineEvent)) {
+        if let Some(suspect) = self.suspect {
+            match self.verdict(suspect, &s) {
+                Verdict::Hold => return self.held.push(s),
+                Verdict::Confirmed => self.accept_held(out),
+                Verdict::Refuted => self.drop_held(suspect),
+                Verdict::Undecided => {}
+            }
+        }
+        if let Some(suspect) = self.suspicion(&s) {
+            self.suspect = Some(suspect);
+            self.held.push(s);
+            return;
+        }
+        self.accept(s, out);
+    }
+
+    /// Whether `s` is a suspect: away from the stream by more than a gap
+    /// the estimator integrates, or behind it by a reboot's jump.
+    fn suspicion(&self, s: &Sample) -> Option<Suspect> {
+        let newest = self.newest_us?;
+        let t = s.time_us();
+        let behind = self.is_reboot_jump(s, newest);
+        (behind || t > newest.saturating_add(SUSPECT_AHEAD_US))
+            .then_some(Suspect { time_us: t, behind })
+    }
+
+    /// An IMU or baro sample (stamped by the boot clock) that far behind.
+    fn is_reboot_jump(&self, s: &Sample, newest_us: u64) -> bool {
+        matches!(s.kind(), SensorKind::Imu | SensorKind::Baro)
+            && s.time_us().saturating_add(self.reboot_jump_us) < newest_us
+    }
+
+    fn verdict(&self, suspect: Suspect, s: &Sample) -> Verdict {
+        let t = s.time_us();
+        if t == suspect.time_us {
+            // Held beyond the capacity only if confirmed: that many at one
+            // stamp is the stream, and memory stays bounded.
+            return if self.held.len() < HELD_CAPACITY {
+                Verdict::Hold
+            } else {
+                Verdict::Confirmed
+            };
+        }
+        if self.suspicion(s).is_some() {
+            return Verdict::Confirmed;
+        }
+        if self.held.iter().any(|h| h.kind() == s.kind()) {
+            Verdict::Refuted
+        } else {
+            Verdict::Undecided
+        }
+    }
+
+    /// The stream did move: the held samples go on as if they had just come.
+    fn accept_held(&mut self, out: &mut impl FnMut(TimelineEvent)) {
+        self.suspect = None;
+        // Taken and put back, so the preallocated buffer is kept.
+        let mut held = std::mem::take(&mut self.held);
+        for h in held.drain(..) {
+            self.accept(h, out);
+        }
+        self.held = held;
+    }
+
+    /// The suspect was a bad stamp: it and what came at its stamp are dropped.
+    fn drop_held(&mut self, suspect: Suspect) {
+        self.suspect = None;
+        let kind = self.held.first().map_or("", |h| h.kind().name());
+        for h in self.held.drain(..) {
+            self.stats.unconfirmed_jumps[h.kind().index()] += 1;
+        }
+        let first = &mut self.logged_unconfirmed[suspect.behind as usize];
+        if !std::mem::replace(first, true) {
+            let (t, newest) = (secs(suspect.time_us), secs(self.newest_us.unwrap_or(0)));
+            let (way, not) = if suspect.behind {
+                ("back", "an autopilot reboot")
+            } else {
+                ("ahead", "a gap")
+            };
+            tracing::warn!(
+                "{kind} stamp jumped {way}, not confirmed: dropped ({t:.6} s while the stream was at {newest:.6} s, and no sample after it confirmed that time): a bad stamp, not {not}; further ones counted in the summary"
+            );
+        }
+    }
+
+    /// A sample that continues the stream (or starts a new one, confirmed).
+    fn accept(&mut self, s: Sample, out: &mut impl FnMut(TimelineEvent)) {
         let t = s.time_us();
         let k = s.kind().index();
         if let Some(newest) = self.newest_us
-            && matches!(s.kind(), SensorKind::Imu | SensorKind::Baro)
-            && t.saturating_add(self.reboot_jump_us) < newest
+            && self.is_reboot_jump(&s, newest)
         {
-            self.finish(out);
+            self.release_all(out);
             self.stats.reboots += 1;
             tracing::warn!(
                 "boot time jumped back from {:.3} s to {:.3} s: autopilot reboot; buffer flushed",
@@ -183,8 +320,16 @@ impl Timeline {
         }
     }
 
-    /// Release everything still buffered (end of input).
+    /// Release everything still buffered (end of input). A suspect still
+    /// held was never confirmed: dropped.
     pub fn finish(&mut self, out: &mut impl FnMut(TimelineEvent)) {
+        if let Some(suspect) = self.suspect {
+            self.drop_held(suspect);
+        }
+        self.release_all(out);
+    }
+
+    fn release_all(&mut self, out: &mut impl FnMut(TimelineEvent)) {
         while !self.buf.is_empty() {
             self.release_front(out);
         }
@@ -199,6 +344,10 @@ impl Timeline {
             out(TimelineEvent::Sample(s));
         }
     }
+}
+
+fn secs(us: u64) -> f64 {
+    us as f64 * 1e-6
 }
 
 #[cfg(test)]
@@ -298,5 +447,94 @@ mod tests {
         let ev = run(&mut tl, &input);
         assert_eq!(times(&ev).len(), input.len());
         assert_eq!(tl.stats().forced, 10);
+    }
+
+    fn mag(t: u64) -> Sample {
+        Sample::Mag(crate::sample::MagSample {
+            time_us: t,
+            field_gauss: Vector3::zeros(),
+        })
+    }
+
+    /// IMU at 100 Hz from `from_us`, `n` samples.
+    fn imu_run(from_us: u64, n: u64) -> Vec<Sample> {
+        (0..n).map(|i| imu(from_us + i * 10_000)).collect()
+    }
+
+    #[test]
+    fn a_lone_stamp_far_ahead_is_one_counted_drop_not_a_gap_and_a_reboot() {
+        let mut tl = Timeline::new(50, 1000);
+        let mut input = imu_run(10_000_000, 50);
+        // One IMU sample (and the mag of its message) an hour ahead, then
+        // the stream goes on where it was.
+        input.push(imu(3_610_500_000));
+        input.push(mag(3_610_500_000));
+        input.extend(imu_run(10_500_000, 50));
+        let ev = run(&mut tl, &input);
+        assert!(ev.iter().all(|e| matches!(e, TimelineEvent::Sample(_))));
+        let want: Vec<u64> = (0..100).map(|i| 10_000_000 + i * 10_000).collect();
+        assert_eq!(times(&ev), want);
+        assert_eq!(tl.stats().reboots, 0);
+        assert_eq!(tl.stats().unconfirmed_jumps, [1, 1, 0, 0, 0]);
+        assert_eq!(tl.stats().late, [0; SensorKind::COUNT]);
+    }
+
+    #[test]
+    fn a_lone_stamp_far_back_is_one_counted_drop_not_a_reboot() {
+        let mut tl = Timeline::new(50, 1000);
+        let mut input = imu_run(600_000_000, 50);
+        input.push(imu(1_000_000));
+        // Another sensor of the old stream passes while it is held.
+        input.push(baro(600_495_000));
+        input.extend(imu_run(600_500_000, 50));
+        let ev = run(&mut tl, &input);
+        assert!(ev.iter().all(|e| matches!(e, TimelineEvent::Sample(_))));
+        assert_eq!(times(&ev).len(), 101);
+        assert_eq!(tl.stats().reboots, 0);
+        assert_eq!(tl.stats().unconfirmed_jumps, [1, 0, 0, 0, 0]);
+    }
+
+    #[test]
+    fn a_confirmed_jump_is_a_gap_or_a_reboot_as_before() {
+        // Ahead: a real gap of 5 s; every sample comes out in order.
+        let mut tl = Timeline::new(50, 1000);
+        let mut input = imu_run(10_000_000, 10);
+        input.extend(imu_run(15_000_000, 10));
+        let ev = run(&mut tl, &input);
+        let want: Vec<u64> = input.iter().map(|s| s.time_us()).collect();
+        assert_eq!(times(&ev), want);
+        assert_eq!(tl.stats().unconfirmed_jumps, [0; SensorKind::COUNT]);
+        // Back: a reboot, flushed before the new boot's first sample.
+        let mut tl = Timeline::new(50, 1000);
+        let mut input = imu_run(600_000_000, 10);
+        input.extend(imu_run(1_000_000, 10));
+        let ev = run(&mut tl, &input);
+        assert_eq!(
+            ev[10],
+            TimelineEvent::Reboot {
+                last_us: 600_090_000,
+                new_us: 1_000_000
+            }
+        );
+        assert_eq!(times(&ev).len(), 20);
+        assert_eq!(tl.stats().reboots, 1);
+    }
+
+    #[test]
+    fn a_suspect_never_confirmed_by_the_end_is_dropped() {
+        let mut tl = Timeline::new(50, 1000);
+        let mut input = imu_run(10_000_000, 10);
+        input.push(imu(20_000_000));
+        let ev = run(&mut tl, &input);
+        assert_eq!(times(&ev).len(), 10);
+        assert_eq!(tl.stats().unconfirmed_jumps[0], 1);
+    }
+
+    #[test]
+    fn the_suspect_threshold_is_the_estimators_imu_gap() {
+        assert_eq!(
+            SUSPECT_AHEAD_US as f64 * 1e-6,
+            crate::estimator::MAX_IMU_GAP_S
+        );
     }
 }

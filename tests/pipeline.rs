@@ -9,6 +9,7 @@ use mavnav::decode_command::run_decode;
 use mavnav::fixture::synthetic_stream;
 use mavnav::output::samples_csv::HEADER;
 use mavnav::pipeline::{Event, Pipeline, replay_file};
+use mavnav::replay::run_replay;
 use mavnav::sample::{Sample, SensorKind};
 use mavnav::wire::frame::Deframer;
 
@@ -167,4 +168,62 @@ fn decode_of_missing_file_names_it() {
     )
     .unwrap_err();
     assert!(format!("{e:#}").contains("missing.tlog"), "{e:#}");
+}
+
+/// The synthetic stream with the HIGHRES_IMU stamped `at_us` re-stamped
+/// `to_us` (every record re-encoded, the rest unchanged).
+fn one_imu_restamped(bytes: &[u8], at_us: u64, to_us: u64) -> Vec<u8> {
+    let mut w = TlogWriter::default();
+    let mut d = Deframer::tlog("synthetic");
+    let mut put = |r: &mavnav::wire::frame::Record| {
+        let mut msg = r.frame.parse().unwrap();
+        if let MavMessage::HIGHRES_IMU(m) = &mut msg
+            && m.time_usec == at_us
+        {
+            m.time_usec = to_us;
+        }
+        w.record(
+            r.timestamp_us.unwrap(),
+            r.frame.sysid,
+            r.frame.version,
+            &msg,
+        );
+    };
+    d.push(bytes, &mut put);
+    d.finish(&mut put);
+    w.bytes
+}
+
+#[test]
+fn a_lone_imu_stamp_an_hour_ahead_or_back_is_one_counted_drop_not_two_resets() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = Config::embedded_default();
+    let clean = synthetic_stream(30, false);
+    let replay = |name: &str, bytes: &[u8]| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        run_replay(&p, &cfg, false, None, false).unwrap()
+    };
+    let base = replay("clean.tlog", &clean);
+    // Jumped at 25.005 s (HIGHRES_IMU without mag or baro, no HEARTBEAT
+    // next to it), well after the estimator started.
+    let at = 25_005_000;
+    assert_eq!(base.resets, 0);
+    assert!(
+        base.first_navigating_us.is_some_and(|t| t < at),
+        "navigating before the jump"
+    );
+    for to in [at + 3_600_000_000, 1_000_000] {
+        let r = replay("jumped.tlog", &one_imu_restamped(&clean, at, to));
+        let t = &r.summary.timeline;
+        assert_eq!((r.resets, r.reboots, t.reboots), (0, 0, 0), "to {to}: {r}");
+        assert_eq!(r.counters.imu_gaps, 0, "to {to}");
+        assert_eq!(t.unconfirmed_jumps, [1, 0, 0, 0, 0], "to {to}");
+        // The estimates went on: all but the dropped sample's.
+        assert_eq!(r.estimates, base.estimates - 1, "to {to}");
+        assert!(
+            r.to_string()
+                .contains("not confirmed by the samples after them")
+        );
+    }
 }

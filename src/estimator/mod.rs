@@ -72,8 +72,10 @@ use self::state::{Cov, N, Nominal, POS, StateMask};
 use self::update::AidStatus;
 use crate::sample::{BaroSample, GpsSample, ImuSample, MagSample, Sample};
 
-/// A longer IMU gap than this resets the estimator, s.
-const MAX_IMU_GAP_S: f64 = 1.0;
+/// A longer IMU gap than this resets the estimator, s. (The reorder buffer
+/// holds a stamp this far ahead until the samples after it confirm it:
+/// `crate::timeline::SUSPECT_AHEAD_US`.)
+pub const MAX_IMU_GAP_S: f64 = 1.0;
 /// Gaps longer than this are integrated in sub-steps of at most this, s.
 const MAX_IMU_STEP_S: f64 = 0.02;
 pub struct Estimator {
