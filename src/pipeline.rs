@@ -191,7 +191,9 @@ fn forward(
 
 /// Replay a tlog (or a raw MAVLink stream when `raw`) through the pipeline,
 /// as fast as it goes, giving every event to `on_event`. A progress bar is
-/// drawn only when stderr is a terminal.
+/// drawn only when stderr is a terminal. A file without one valid frame is
+/// an error ([`ReadError::NoFrames`]: `replay`, `decode` and `allan` exit
+/// non-zero instead of reporting an empty run).
 pub fn replay_file(
     path: &Path,
     cfg: &Config,
@@ -216,12 +218,14 @@ pub fn replay_file(
         indicatif::ProgressBar::hidden()
     };
     let mut pipe = Pipeline::new(cfg);
-    reader.read_all(
+    let read = reader.read_all(
         |rec| pipe.push_record(rec, &mut on_event),
         |n| bar.set_position(n),
-    )?;
-    pipe.finish(&mut on_event);
+    );
+    // Cleared before any error line, so the bar does not overwrite it.
     bar.finish_and_clear();
+    read?;
+    pipe.finish(&mut on_event);
     Ok(pipe.summary(&path.display().to_string(), reader.stats()))
 }
 

@@ -150,3 +150,75 @@ fn missing_file_is_one_line_naming_it() {
         "{msg}"
     );
 }
+
+/// `mavnav ARGS…`: (exit success, stderr).
+fn mavnav(args: &[&std::ffi::OsStr]) -> (bool, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mavnav"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// 10 kB of xorshift bytes: no MAVLink in it (fixed seed, checked below).
+fn pseudo_random_bytes() -> Vec<u8> {
+    let mut x = 0x9E37_79B9_7F4A_7C15u64;
+    (0..10_000)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 56) as u8
+        })
+        .collect()
+}
+
+#[test]
+fn a_file_without_mavlink_fails_replay_and_decode_with_one_line_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("empty.tlog");
+    let noise = dir.path().join("noise.bin");
+    std::fs::write(&empty, b"").unwrap();
+    std::fs::write(&noise, pseudo_random_bytes()).unwrap();
+    let csv = dir.path().join("x.csv");
+    for (file, bytes) in [(&empty, 0), (&noise, 10_000)] {
+        for raw in [false, true] {
+            for cmd in ["replay", "decode"] {
+                let mut args = vec![cmd.as_ref(), file.as_os_str(), "--out".as_ref()];
+                args.push(csv.as_os_str());
+                if raw {
+                    args.push("--raw".as_ref());
+                }
+                let (ok, stderr) = mavnav(&args);
+                let what = format!("{cmd} {} raw={raw}: {stderr}", file.display());
+                assert!(!ok, "{what}");
+                let err: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error:")).collect();
+                assert_eq!(err.len(), 1, "{what}");
+                let name = file.file_name().unwrap().to_str().unwrap();
+                assert!(err[0].contains(name), "{what}");
+                assert!(
+                    err[0].contains(&format!("no valid MAVLink frame found in {bytes} bytes")),
+                    "{what}"
+                );
+                // The fix: the other layout.
+                let hint = if raw { "drop --raw" } else { "add --raw" };
+                assert!(err[0].contains(hint), "{what}");
+                assert!(!csv.exists(), "no output written: {what}");
+            }
+        }
+    }
+    // A good small tlog still replays.
+    let good = dir.path().join("good.tlog");
+    std::fs::write(&good, mavnav::fixture::synthetic_stream(2, false)).unwrap();
+    let (ok, stderr) = mavnav(&[
+        "replay".as_ref(),
+        good.as_os_str(),
+        "--out".as_ref(),
+        csv.as_os_str(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(csv.exists());
+}

@@ -21,13 +21,45 @@ pub enum FileFormat {
     Raw,
 }
 
-/// A file that cannot be opened or read: one line naming the file.
+/// A file that cannot be opened or read, or holds no MAVLink: one line
+/// naming the file, what went wrong and what to do.
 #[derive(Debug, thiserror::Error)]
-#[error("cannot read {path}: {source} (check the path and permissions)")]
-pub struct ReadError {
-    pub path: PathBuf,
-    #[source]
-    pub source: std::io::Error,
+pub enum ReadError {
+    #[error("cannot read {path}: {source} (check the path and permissions)")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not one CRC-checked frame in the whole file (empty, not MAVLink, or
+    /// read in the other layout): replaying it would "succeed" with nothing.
+    #[error("{path}: no valid MAVLink frame found in {bytes} bytes read as {}; {}", format.describe(), format.other_hint())]
+    NoFrames {
+        path: PathBuf,
+        bytes: u64,
+        format: FileFormat,
+    },
+}
+
+impl FileFormat {
+    fn describe(self) -> &'static str {
+        match self {
+            FileFormat::Tlog => "a tlog ([u64 BE UNIX µs][frame] records)",
+            FileFormat::Raw => "a bare MAVLink stream (--raw)",
+        }
+    }
+
+    /// The fix when the file is in the other layout.
+    fn other_hint(self) -> &'static str {
+        match self {
+            FileFormat::Tlog => {
+                "is it a tlog? If it is a bare MAVLink byte stream (no timestamps), add --raw"
+            }
+            FileFormat::Raw => {
+                "is it a bare MAVLink stream? If it is a tlog (timestamped records), drop --raw"
+            }
+        }
+    }
 }
 
 const CHUNK: usize = 64 * 1024;
@@ -35,6 +67,7 @@ const CHUNK: usize = 64 * 1024;
 /// Reads one recorded file, record by record.
 pub struct TlogReader {
     path: PathBuf,
+    format: FileFormat,
     file: File,
     len: u64,
     deframer: Deframer,
@@ -43,7 +76,7 @@ pub struct TlogReader {
 impl TlogReader {
     /// Open `path`; fails with an error naming the file.
     pub fn open(path: &Path, format: FileFormat) -> Result<TlogReader, ReadError> {
-        let err = |source| ReadError {
+        let err = |source| ReadError::Io {
             path: path.to_path_buf(),
             source,
         };
@@ -62,6 +95,7 @@ impl TlogReader {
         };
         Ok(TlogReader {
             path: path.to_path_buf(),
+            format,
             file,
             len: meta.len(),
             deframer,
@@ -78,7 +112,8 @@ impl TlogReader {
     }
 
     /// Read to the end, giving every record to `on_record` and the bytes read
-    /// so far to `on_progress` after each chunk.
+    /// so far to `on_progress` after each chunk. A file without a single
+    /// valid frame is an error ([`ReadError::NoFrames`]), not an empty run.
     pub fn read_all(
         &mut self,
         mut on_record: impl FnMut(&Record),
@@ -92,7 +127,7 @@ impl TlogReader {
                 Ok(n) => n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                 Err(source) => {
-                    return Err(ReadError {
+                    return Err(ReadError::Io {
                         path: self.path.clone(),
                         source,
                     });
@@ -103,6 +138,15 @@ impl TlogReader {
             on_progress(done);
         }
         self.deframer.finish(&mut on_record);
+        // Frames of ids outside the common dialect do not count: their CRC
+        // cannot be checked, and random bytes make one now and then.
+        if self.deframer.stats().frames == 0 {
+            return Err(ReadError::NoFrames {
+                path: self.path.clone(),
+                bytes: done,
+                format: self.format,
+            });
+        }
         Ok(())
     }
 
