@@ -139,6 +139,8 @@ impl<'a> Session<'a> {
             info!(fusion = now_seen.fusion.name(), why = %now_seen.why, "fusion by the autopilot");
         }
         self.report.fusion = now_seen;
+        // The status line, drawn right after, shows the ticks up to this one.
+        self.report.tick();
     }
 
     /// No HIGHRES_IMU came after asking for it (an ArduPilot build without
@@ -225,8 +227,7 @@ impl<'a> Session<'a> {
             )
         {
             self.report
-                .latency
-                .add(Duration::from_micros(now.saturating_sub(e.time_us)));
+                .add_latency(Duration::from_micros(now.saturating_sub(e.time_us)));
         }
         if reboot {
             self.fusion.reboot();
@@ -345,14 +346,7 @@ impl<'a> Session<'a> {
             &r.frame,
             &mut |ev: &Event| match ev {
                 Event::Sample(s) => {
-                    let k = s.kind().index();
-                    report.samples[k] += 1;
-                    report.span_count[k] += 1;
-                    let t = s.time_us();
-                    report.span_us[k] = Some(match report.span_us[k] {
-                        Some((a, b)) if t >= a => (a, b.max(t)),
-                        _ => (t, t),
-                    });
+                    report.count_sample(s.kind(), s.time_us());
                     if let Some(e) = est.process(s) {
                         report.estimates += 1;
                         report.mode = Some(e.mode);
