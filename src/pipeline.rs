@@ -138,6 +138,7 @@ impl Pipeline {
         if rebooted {
             decoder.reboot();
         }
+        decoder.suspect_reboot(timeline.reboot_suspected());
     }
 
     /// End of input: release what the reorder buffer still holds.

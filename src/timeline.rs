@@ -14,10 +14,10 @@
 //!   [`SUSPECT_AHEAD_US`] ahead of the newest time, is held as a suspect
 //!   (with whatever else comes at its very stamp: the other samples of its
 //!   message, a vehicle state stamped with it) until a later sample says
-//!   where the stream is. One more independently stamped sample away from
-//!   the old stream confirms it: the held samples go on as above (a gap, or
-//!   a reboot). A sample of a held sensor that continues the old stream
-//!   refutes it: the held samples are dropped and counted (a corrupt stamp
+//!   where the stream is. One more independently stamped sample nearer the
+//!   suspect than the old stream confirms it: the held samples go on as
+//!   above (a gap, or a reboot). A sample of a held sensor that continues
+//!   the old stream refutes it: the held samples are dropped and counted (a corrupt stamp
 //!   would otherwise cost an estimator reset for the gap and another for the
 //!   "reboot" back, and seconds of estimates). Samples of other sensors in
 //!   the old stream pass meanwhile, as they would have.
@@ -87,7 +87,7 @@ enum Verdict {
     /// At the suspect's very stamp (its own message, or stamped with it):
     /// held with it, no evidence either way.
     Hold,
-    /// Away from the old stream: the stream moved.
+    /// Nearer the suspect than the old stream: the stream moved.
     Confirmed,
     /// A held sensor continues the old stream: the suspect was a bad stamp.
     Refuted,
@@ -145,6 +145,12 @@ impl Timeline {
         &self.stats
     }
 
+    /// A stamp far behind is held: the autopilot may have rebooted (what
+    /// is learned from now on may belong to its new boot).
+    pub fn reboot_suspected(&self) -> bool {
+        self.suspect.is_some_and(|s| s.behind)
+    }
+
     /// Add one sample; whatever is due is released to `out`.
     pub fn push(&mut self, s: Sample, out: &mut impl FnMut(TimelineEvent)) {
         if let Some(suspect) = self.suspect {
@@ -190,7 +196,12 @@ impl Timeline {
                 Verdict::Confirmed
             };
         }
-        if self.suspicion(s).is_some() {
+        // Nearer the suspect than the old stream: the stream is there (a
+        // sample of the new time, maybe of another message a few µs off; a
+        // suspect just over the threshold must not be refuted by its own
+        // neighbours).
+        let newest = self.newest_us.unwrap_or(suspect.time_us);
+        if t.abs_diff(suspect.time_us) < t.abs_diff(newest) {
             return Verdict::Confirmed;
         }
         if self.held.iter().any(|h| h.kind() == s.kind()) {
@@ -518,6 +529,37 @@ mod tests {
         );
         assert_eq!(times(&ev).len(), 20);
         assert_eq!(tl.stats().reboots, 1);
+    }
+
+    #[test]
+    fn a_gap_just_over_the_threshold_is_confirmed_by_a_neighbour_a_little_before_it() {
+        // A slow IMU (and mag of another message) with a 1.000068 s gap: the
+        // mag stamped 68 µs before the suspect is of the new time.
+        let mut tl = Timeline::new(50, 1000);
+        let input = [
+            imu(9_740_000),
+            imu(10_000_000),
+            imu(11_000_068),
+            mag(11_000_000),
+            imu(11_300_000),
+        ];
+        let ev = run(&mut tl, &input);
+        assert_eq!(
+            times(&ev),
+            vec![9_740_000, 10_000_000, 11_000_000, 11_000_068, 11_300_000]
+        );
+        assert_eq!(tl.stats().unconfirmed_jumps, [0; SensorKind::COUNT]);
+    }
+
+    #[test]
+    fn a_bad_stamp_then_a_real_gap_drops_the_one_and_keeps_the_other() {
+        let mut tl = Timeline::new(50, 1000);
+        let mut input = imu_run(10_000_000, 10);
+        input.push(imu(3_610_000_000));
+        input.extend(imu_run(12_000_000, 10));
+        let ev = run(&mut tl, &input);
+        assert_eq!(times(&ev).len(), 20);
+        assert_eq!(tl.stats().unconfirmed_jumps, [1, 0, 0, 0, 0]);
     }
 
     #[test]

@@ -10,6 +10,12 @@
 //!   arrived (tlog record time or wall clock), the fallback when nothing
 //!   better is known.
 //!
+//! An autopilot reboot forgets both. The reorder buffer confirms a reboot
+//! only at the sample after the first one of the new boot
+//! (`crate::timeline`); what came in between (a SYSTEM_TIME of the new
+//! boot, typically) is learned aside while the reboot is suspected, and is
+//! what the reboot keeps.
+//!
 //! GPS `time_usec` is boot time on PX4 and UNIX time on ArduPilot. A boot
 //! clock never reaches [`UNIX_THRESHOLD_US`] (1e15 µs ≈ 31.7 years of uptime;
 //! as UNIX time it is 2001-09-09), so anything above is UNIX time — up to
@@ -47,30 +53,74 @@ pub enum GpsTimeSource {
     Arrival,
 }
 
-/// Boot-time mappings of one autopilot.
-#[derive(Debug, Clone, Default)]
-pub struct Clock {
+/// The mappings of one boot.
+#[derive(Debug, Clone, Copy, Default)]
+struct Mappings {
     unix_minus_boot_us: Option<i128>,
     arrival_minus_boot_us: Option<i128>,
     /// The latest boot time a message carried, µs.
     latest_boot_us: Option<u64>,
+}
+
+impl Mappings {
+    fn saw_boot_time(&mut self, boot_us: u64, arrival_unix_us: Option<u64>) {
+        self.latest_boot_us = Some(boot_us);
+        if let Some(a) = arrival_unix_us {
+            self.arrival_minus_boot_us = Some(a as i128 - boot_us as i128);
+        }
+    }
+
+    /// A UNIX − boot pairing `off`: taken when none is known or it moved by
+    /// more than [`UNIX_RESYNC_US`]; returns how far it moved a known one.
+    fn pair(&mut self, off: i128) -> Option<i128> {
+        match self.unix_minus_boot_us {
+            Some(cur) if (off - cur).abs() <= UNIX_RESYNC_US as i128 => None,
+            cur => {
+                self.unix_minus_boot_us = Some(off);
+                cur.map(|c| off - c)
+            }
+        }
+    }
+}
+
+/// Boot-time mappings of one autopilot.
+#[derive(Debug, Clone, Default)]
+pub struct Clock {
+    now: Mappings,
+    /// Learned since a reboot was suspected: what a confirmed one keeps.
+    since_suspect: Option<Mappings>,
     /// How many times the UNIX offset was re-synced (after the first).
     pub unix_resyncs: u64,
 }
 
 impl Clock {
-    /// Forget both mappings (after an autopilot reboot); counters stay.
+    /// Forget every mapping (another autopilot took over); counters stay.
     pub fn reset(&mut self) {
-        self.unix_minus_boot_us = None;
-        self.arrival_minus_boot_us = None;
-        self.latest_boot_us = None;
+        self.now = Mappings::default();
+        self.since_suspect = None;
+    }
+
+    /// The autopilot rebooted: the old boot's mappings are gone, what was
+    /// learned since the reboot was suspected stays.
+    pub fn reboot(&mut self) {
+        self.now = self.since_suspect.take().unwrap_or_default();
+    }
+
+    /// Whether a reboot is suspected (a stamp far behind, not yet
+    /// confirmed): from its start, what comes in is also learned aside.
+    pub fn suspect_reboot(&mut self, suspected: bool) {
+        match (suspected, self.since_suspect.is_some()) {
+            (true, false) => self.since_suspect = Some(Mappings::default()),
+            (false, true) => self.since_suspect = None,
+            _ => {}
+        }
     }
 
     /// A message stamped `boot_us` arrived at `arrival_unix_us`.
     pub fn saw_boot_time(&mut self, boot_us: u64, arrival_unix_us: Option<u64>) {
-        self.latest_boot_us = Some(boot_us);
-        if let Some(a) = arrival_unix_us {
-            self.arrival_minus_boot_us = Some(a as i128 - boot_us as i128);
+        self.now.saw_boot_time(boot_us, arrival_unix_us);
+        if let Some(m) = self.since_suspect.as_mut() {
+            m.saw_boot_time(boot_us, arrival_unix_us);
         }
     }
 
@@ -93,20 +143,20 @@ impl Clock {
             return Err(UNIX_TIME_BEYOND_2100);
         }
         let off = time_unix_usec as i128 - boot_us as i128;
-        match self.unix_minus_boot_us {
-            None => {
-                tracing::debug!("SYSTEM_TIME: UNIX − boot = {off} µs");
-                self.unix_minus_boot_us = Some(off);
-            }
-            Some(cur) if (off - cur).abs() > UNIX_RESYNC_US as i128 => {
+        if let Some(m) = self.since_suspect.as_mut() {
+            // Likely the new boot's pairing: kept aside, not a re-sync of
+            // the old boot's (if the reboot is refuted, the next one is).
+            m.pair(off);
+            return Ok(());
+        }
+        let first = self.now.unix_minus_boot_us.is_none();
+        match self.now.pair(off) {
+            Some(moved) => {
                 self.unix_resyncs += 1;
-                tracing::info!(
-                    "SYSTEM_TIME: UNIX − boot offset moved by {} µs; re-synced",
-                    off - cur
-                );
-                self.unix_minus_boot_us = Some(off);
+                tracing::info!("SYSTEM_TIME: UNIX − boot offset moved by {moved} µs; re-synced");
             }
-            Some(_) => {}
+            None if first => tracing::debug!("SYSTEM_TIME: UNIX − boot = {off} µs"),
+            None => {}
         }
         Ok(())
     }
@@ -124,12 +174,12 @@ impl Clock {
         }
         if time_usec != 0
             && time_usec <= UNIX_MAX_US
-            && let Some(off) = self.unix_minus_boot_us
+            && let Some(off) = self.now.unix_minus_boot_us
             && let Some(boot) = boot_time(time_usec, off)
         {
             return Some((boot, GpsTimeSource::UnixViaSystemTime));
         }
-        let boot = boot_time(arrival_unix_us?, self.arrival_minus_boot_us?)?;
+        let boot = boot_time(arrival_unix_us?, self.now.arrival_minus_boot_us?)?;
         Some((boot, GpsTimeSource::Arrival))
     }
 
@@ -137,7 +187,7 @@ impl Clock {
     /// without a time of its own is stamped with: the same in a tlog, a raw
     /// stream and on a link), `None` before any.
     pub fn latest_boot_us(&self) -> Option<u64> {
-        self.latest_boot_us
+        self.now.latest_boot_us
     }
 }
 
@@ -232,5 +282,34 @@ mod tests {
         );
         // An arrival before boot on the mapping: no boot time.
         assert_eq!(c.gps_to_boot(0, Some(1)), None);
+    }
+
+    #[test]
+    fn a_reboot_keeps_what_was_learned_since_it_was_suspected() {
+        let mut c = Clock::default();
+        c.system_time(1_700_000_000_000_000, 600_000, None).unwrap();
+        // The first sample of the new boot is held: a reboot is suspected;
+        // the new boot's SYSTEM_TIME comes before the confirmation.
+        c.suspect_reboot(true);
+        c.system_time(1_700_000_002_000_000, 1_000, None).unwrap();
+        assert_eq!(c.unix_resyncs, 0, "not a re-sync of the old boot");
+        c.suspect_reboot(true);
+        c.reboot();
+        c.suspect_reboot(false);
+        assert_eq!(
+            c.gps_to_boot(1_700_000_002_500_000, None),
+            Some((1_500_000, GpsTimeSource::UnixViaSystemTime))
+        );
+        // Refuted: the mapping stays, what was learned aside is dropped.
+        c.suspect_reboot(true);
+        c.system_time(1_800_000_000_000_000, 2_000, None).unwrap();
+        c.suspect_reboot(false);
+        assert_eq!(
+            c.gps_to_boot(1_700_000_002_500_000, None),
+            Some((1_500_000, GpsTimeSource::UnixViaSystemTime))
+        );
+        // A reboot never suspected forgets everything.
+        c.reboot();
+        assert_eq!(c.gps_to_boot(1_700_000_002_500_000, None), None);
     }
 }

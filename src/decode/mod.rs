@@ -123,15 +123,22 @@ impl Decoder {
         &self.stats
     }
 
+    /// Whether the reorder buffer holds a stamp far behind (a reboot not
+    /// yet confirmed): the clock learns the new boot's mappings aside.
+    pub fn suspect_reboot(&mut self, suspected: bool) {
+        self.clock.suspect_reboot(suspected);
+    }
+
     /// The clock mappings (for consumers that need UNIX ↔ boot).
     pub fn clock(&self) -> &Clock {
         &self.clock
     }
 
     /// Forget per-boot state after an autopilot reboot (clock offsets and
-    /// stale-copy memory); the source locks and sysid stay.
+    /// stale-copy memory); the source locks and sysid stay, and so does
+    /// what the clock learned since the reboot was suspected.
     pub fn reboot(&mut self) {
-        self.clock.reset();
+        self.clock.reboot();
         self.last_highres_mag = None;
         self.last_highres_baro = None;
         self.last_int_mag = None;
