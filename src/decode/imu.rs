@@ -72,9 +72,9 @@ pub fn from_highres(m: &HIGHRES_IMU_DATA) -> HighresParts {
     let mut mag_in_microgauss = false;
     let mag = if has(MAG_BITS) {
         let mut field = Vector3::new(m.xmag as f64, m.ymag as f64, m.zmag as f64);
-        let norm = field.norm();
         if field.iter().any(|x| x.abs() > MAG_LIMIT_GAUSS)
-            && (MICROGAUSS_FIELD_MIN..=MAG_LIMIT_GAUSS * MICROGAUSS_PER_GAUSS).contains(&norm)
+            && (MICROGAUSS_FIELD_MIN..=MAG_LIMIT_GAUSS * MICROGAUSS_PER_GAUSS)
+                .contains(&field.norm())
         {
             field /= MICROGAUSS_PER_GAUSS;
             mag_in_microgauss = true;

@@ -112,10 +112,7 @@ pub fn adopt_autopilot_origin(filter: &mut Filter, origin: Geodetic) -> bool {
     if p0.norm() < 1e-3 {
         return false;
     }
-    let new = LocalFrame::new(origin);
-    let c = Rotation3::from_matrix_unchecked(old.rot_to(&new));
-    filter.rotate_nav_frame(&c, &p0);
-    filter.set_frame(new, origin.alt_m);
+    move_frame(filter, old, origin, &p0);
     info!(
         lat_deg = origin.lat_rad.to_degrees(),
         lon_deg = origin.lon_rad.to_degrees(),
@@ -136,15 +133,23 @@ pub fn adopt_autopilot_origin(filter: &mut Filter, origin: Geodetic) -> bool {
 /// local position jumps, so the reset counter moves (ODOMETRY consumers
 /// see a position reset); latitude/longitude are continuous.
 fn reanchor(filter: &mut Filter, old: LocalFrame, here: Geodetic) {
-    let new = LocalFrame::new(here);
-    let c = Rotation3::from_matrix_unchecked(old.rot_to(&new));
     let p0 = filter.x().pos_ned_m;
-    filter.rotate_nav_frame(&c, &p0);
-    filter.set_frame(new, here.alt_m);
+    move_frame(filter, old, here, &p0);
     filter.set_location(here.lat_rad, here.alt_m);
     info!(
         lat_deg = here.lat_rad.to_degrees(),
         lon_deg = here.lon_rad.to_degrees(),
         "local origin moved to the vehicle (re-anchored)"
     );
+}
+
+/// The frame surgery of both moves: the local frame from `old` to one
+/// anchored at `origin`, which lies at `p0` in the old frame (every
+/// NED-resolved quantity rotated by `C = R_en,new R_en,oldᵀ`, positions
+/// made relative to the new origin, `P ← T P Tᵀ`).
+fn move_frame(filter: &mut Filter, old: LocalFrame, origin: Geodetic, p0: &Vector3<f64>) {
+    let new = LocalFrame::new(origin);
+    let c = Rotation3::from_matrix_unchecked(old.rot_to(&new));
+    filter.rotate_nav_frame(&c, p0);
+    filter.set_frame(new, origin.alt_m);
 }

@@ -57,32 +57,30 @@ pub(super) fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f6
 
 /// The request for `msg_id` at `rate_hz` to system `target`'s autopilot component.
 pub(super) fn set_interval(target: u8, msg_id: u32, rate_hz: f64) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: msg_id as f32,
-        param2: (1e6 / rate_hz) as f32,
-        param3: 0.0,
-        param4: 0.0,
-        param5: 0.0,
-        param6: 0.0,
-        param7: 0.0,
-        command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-        target_system: target,
-        target_component: 1,
-        confirmation: 0,
-    })
+    command(
+        target,
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        msg_id,
+        (1e6 / rate_hz) as f32,
+    )
 }
 
 /// MAV_CMD_REQUEST_MESSAGE for `msg_id`, once, to system `target`'s autopilot.
 pub(super) fn request_message(target: u8, msg_id: u32) -> MavMessage {
+    command(target, MavCmd::MAV_CMD_REQUEST_MESSAGE, msg_id, 0.0)
+}
+
+/// A COMMAND_LONG about one message id (param1) to the autopilot component.
+fn command(target: u8, command: MavCmd, msg_id: u32, param2: f32) -> MavMessage {
     MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
         param1: msg_id as f32,
-        param2: 0.0,
+        param2,
         param3: 0.0,
         param4: 0.0,
         param5: 0.0,
         param6: 0.0,
         param7: 0.0,
-        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        command,
         target_system: target,
         target_component: 1,
         confirmation: 0,
