@@ -134,17 +134,26 @@ fn faults_are_survived_reboot_resets_and_the_estimate_stays_finite() {
 }
 
 #[test]
-fn px4_timesync_converges_on_our_boot_clock_answers() {
+fn px4_timesync_converges_on_our_boot_clock_answers_with_a_slow_autopilot_clock() {
     // PX4's offset filter needs 500 exchanges with RTT < 10 ms (in simulated
-    // time here), so run near real time and ask for TIMESYNC at 50 Hz.
+    // time here), so run near real time and ask for TIMESYNC at 50 Hz. The
+    // mock's clock runs at 0.9 × wall time, as PX4's SITL does on a loaded
+    // machine (2–7 % slow): a mapping that took the two clocks to run at
+    // one rate would be off by 10 % of its window (hundreds of ms).
     let mut sc = Scenario::load("survey").unwrap();
-    sc.duration_s = Some(16.0);
+    sc.duration_s = Some(15.0);
     let mut cfg = Config::embedded_default();
     cfg.output.timesync_rate_hz = 50.0;
     let r = runtime()
-        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 1.25, None, false))
+        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 0.9, None, false))
         .unwrap();
     println!("{}\n{}", r.score, r.report);
+    let rate = r.report.clock_rate.expect("a fitted clock rate");
+    assert!((rate - 0.9).abs() < 0.01, "clock rate {rate}");
+    // The latency is measured on the autopilot's clock: the reorder wait
+    // and the transport, not the clocks' drift.
+    let p99 = r.report.latency.quantile_ms(0.99).unwrap();
+    assert!(p99 < 60.0, "latency p99 {p99} ms");
     assert!(
         r.report.timesync_answers >= 500,
         "{}",

@@ -160,7 +160,7 @@ pub async fn run_live(
             crate::output::odometry::FramePreset::Px4 => "PX4".to_string(),
             crate::output::odometry::FramePreset::ArduPilot => "ArduPilot".to_string(),
         });
-        crate::output::summary_json::SummaryJson::new(
+        let mut summary = crate::output::summary_json::SummaryJson::new(
             "run",
             url.to_string(),
             config.clone(),
@@ -169,8 +169,11 @@ pub async fn run_live(
             &counters,
             &report.aid,
             (report.gps_resets, report.baro_resets, report.reboots),
-        )
-        .write(path)?;
+        );
+        summary.latency_ms_p50 = report.latency.quantile_ms(0.5);
+        summary.latency_ms_p99 = report.latency.quantile_ms(0.99);
+        summary.autopilot_clock_rate = report.clock_rate;
+        summary.write(path)?;
         tracing::info!(path = %path.display(), "summary written (JSON)");
     }
     Ok(report)

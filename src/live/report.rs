@@ -119,8 +119,13 @@ pub struct LiveReport {
     /// PX4 ODOMETRY loopback echoes of ours (MAV_ODOM_LP = 1).
     pub odometry_echoes: u64,
     pub autopilot: Option<FramePreset>,
-    /// IMU arrival → estimate sent, the whole run (the summary's).
+    /// IMU arrival → estimate sent, the whole run (the summary's), on the
+    /// autopilot's clock as [`super::timesync::BootClock`] maps it.
     pub latency: Latency,
+    /// The autopilot's clock rate against ours (boot s per local s), once
+    /// fitted, and how often its clock stepped.
+    pub clock_rate: Option<f64>,
+    pub clock_steps: u64,
     /// The last [`RECENT_S`] ticks (the status line's).
     pub(super) recent: Recent,
     pub mode: Option<NavMode>,
@@ -305,6 +310,14 @@ impl std::fmt::Display for LiveReport {
                 .quantile_ms(0.99)
                 .map(|v| format!("{v:.1}"))
                 .unwrap_or("-".into())
+        )?;
+        writeln!(
+            f,
+            "  autopilot clock: {}; steps {}",
+            self.clock_rate
+                .map(|r| format!("{r:.5} × ours ({:+.2} %)", (r - 1.0) * 100.0))
+                .unwrap_or("rate not fitted".into()),
+            self.clock_steps
         )?;
         writeln!(
             f,

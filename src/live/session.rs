@@ -47,6 +47,8 @@ pub(super) struct Session<'a> {
     fusion: FusionMonitor,
     /// The autopilot's boot clock, from the arrival of its IMU stamps.
     clock: BootClock,
+    /// Whether a clock rate unlike ours was said (once per boot).
+    clock_rate_said: bool,
     start: Instant,
     autopilot_sysid: Option<u8>,
     /// Streams requested since the autopilot was found (or rebooted).
@@ -95,7 +97,8 @@ impl<'a> Session<'a> {
             est,
             sender,
             fusion: FusionMonitor::default(),
-            clock: BootClock::new(5_000_000),
+            clock: BootClock::new(),
+            clock_rate_said: false,
             start: Instant::now(),
             autopilot_sysid: None,
             requested: false,
@@ -207,6 +210,7 @@ impl<'a> Session<'a> {
         let arrival = Instant::now();
         let local_us = (arrival - self.start).as_micros() as u64;
         self.on_live_message(&r, local_us);
+        self.note_clock_rate();
         self.request_streams();
         let reboot = self.ingest(&r);
         let sent_before = self.report.sent;
@@ -233,6 +237,7 @@ impl<'a> Session<'a> {
             self.fusion.reboot();
             self.report.reboots += 1;
             self.clock.reset();
+            self.clock_rate_said = false;
             self.sender.reboot();
             self.requested = false; // re-request the streams
             self.origin_seen = false; // and the origin
@@ -243,6 +248,26 @@ impl<'a> Session<'a> {
         self.report.rest_us = c.rest_us;
         self.report.jumps = c.jumps;
         self.announce_mode();
+    }
+
+    /// The autopilot clock's fitted rate into the report; said once per
+    /// boot when it differs from ours by more than 0.2 % (a simulator, a
+    /// loaded machine): ODOMETRY stamps and TIMESYNC answers follow it.
+    fn note_clock_rate(&mut self) {
+        self.report.clock_rate = self.clock.rate();
+        self.report.clock_steps = self.clock.steps;
+        if let Some(r) = self.report.clock_rate
+            && (r - 1.0).abs() > 0.002
+            && !self.clock_rate_said
+        {
+            self.clock_rate_said = true;
+            info!(
+                rate = format!("{r:.4}"),
+                "the autopilot's clock runs {:.1} % {} than ours: the boot-clock mapping follows its rate",
+                (r - 1.0).abs() * 100.0,
+                if r < 1.0 { "slower" } else { "faster" }
+            );
+        }
     }
 
     /// The messages the live loop itself handles (not samples; the
@@ -280,7 +305,10 @@ impl<'a> Session<'a> {
                 }
                 self.origin_seen = true;
             }
-            MavMessage::TIMESYNC(t) => {
+            // Answered once the clock's rate is fitted (2 s of IMU): before,
+            // a clock running 5 % slow would be mapped tens of ms off, and
+            // PX4's filter, slow to forget, would keep part of that error.
+            MavMessage::TIMESYNC(t) if self.clock.rate().is_some() => {
                 if let Some(now) = self.clock.boot_now_us(local_us)
                     && let Some(a) = answer(t, now)
                     && self.link.send(&MavMessage::TIMESYNC(a)).is_ok()

@@ -7,62 +7,236 @@
 //! estimate of *its* boot clock now; its offset filter (PX4: Timesync.cpp)
 //! then converges to ≈ 0 and maps our stamps onto its clock unchanged.
 //!
-//! Boot clock now = local monotonic now − offset, where the offset is the
-//! smallest `arrival_local − sample_boot_time` seen over a sliding window of
-//! IMU samples: the least-delayed sample bounds the transport latency from
-//! below (a minimum filter, robust to queueing jitter).
+//! The two clocks need not run at the same rate: a simulator in lockstep, or
+//! PX4's SITL on a loaded machine, runs a few per cent slower than wall time
+//! (and crystals differ by tens of ppm). So the mapping is a line, offset and
+//! rate, as TIMESYNC-style filters keep it:
+//!
+//!   off(t) = local − boot = a + b·(t − t₀),   boot_now = local − off(local)
+//!
+//! fitted by least squares to the lower envelope of the observed offsets
+//! `arrival_local − sample_boot_time`: each half-second bucket keeps its
+//! least-delayed sample (a transport delay is never negative, so the minimum
+//! is the sample nearest the true clock, robust to queueing jitter), and the
+//! last [`BUCKETS`] buckets (8 s) are fitted. `b` is the clock skew; the
+//! autopilot's clock rate against ours is `1 − b`. A bucket far above the
+//! line (a stalled link) is left out of the fit; a sample below the line
+//! pulls the offset down at once (a clock step, or a better sample); a bucket
+//! far below it restarts the fit (the autopilot's clock stepped).
+//!
+//! Fixed-size state: observing a sample allocates nothing.
 
 use mavlink::dialects::common::TIMESYNC_DATA;
 
-/// Maps local monotonic microseconds to the autopilot's boot microseconds.
-/// Two-bucket sliding minimum: the offset is the minimum over the current
-/// and the previous window, so it follows slow clock drift.
+/// Width of one lower-envelope bucket, µs.
+pub const BUCKET_US: u64 = 500_000;
+/// Buckets fitted (8 s of history).
+pub const BUCKETS: usize = 16;
+/// A bucket minimum this far above the fitted line is a stalled link: not fitted, µs.
+const STALL_US: f64 = 20_000.0;
+/// A bucket minimum this far below the fitted line: the clock stepped, µs.
+const STEP_US: f64 = 50_000.0;
+/// Skews beyond this are not a clock rate but a fit gone wrong (±50 %).
+const MAX_SKEW: f64 = 0.5;
+/// The fit needs this much history to estimate a rate, µs.
+const MIN_RATE_SPAN_US: f64 = 1_500_000.0;
+
+/// The least-delayed sample of one bucket: local time and offset, µs.
+#[derive(Debug, Clone, Copy)]
+struct Point {
+    local_us: i64,
+    off_us: i64,
+}
+
+/// The fitted line: offset `a_us` at `t0_us` (local), slope `skew`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Line {
+    t0_us: i64,
+    a_us: f64,
+    skew: f64,
+    /// Whether the skew was fitted (else it is taken as 0: too little history).
+    rated: bool,
+}
+
+impl Line {
+    fn at(&self, local_us: i64) -> f64 {
+        self.a_us + self.skew * (local_us - self.t0_us) as f64
+    }
+}
+
+/// Maps local monotonic microseconds to the autopilot's boot microseconds
+/// (offset and rate; see the module's comment).
 #[derive(Debug, Clone)]
 pub struct BootClock {
-    window_us: u64,
-    bucket_start_us: u64,
-    current_min: Option<i64>,
-    previous_min: Option<i64>,
+    ring: [Point; BUCKETS],
+    /// Points in the ring (≤ BUCKETS); the newest is at `head − 1`.
+    len: usize,
+    head: usize,
+    /// The bucket being filled: its start and least-delayed sample so far.
+    bucket_start_us: Option<i64>,
+    current: Option<Point>,
+    line: Option<Line>,
+    /// Times the fit restarted because the autopilot's clock stepped.
+    pub steps: u64,
+}
+
+impl Default for BootClock {
+    fn default() -> Self {
+        BootClock::new()
+    }
 }
 
 impl BootClock {
-    pub fn new(window_us: u64) -> BootClock {
+    pub fn new() -> BootClock {
         BootClock {
-            window_us,
-            bucket_start_us: 0,
-            current_min: None,
-            previous_min: None,
+            ring: [Point {
+                local_us: 0,
+                off_us: 0,
+            }; BUCKETS],
+            len: 0,
+            head: 0,
+            bucket_start_us: None,
+            current: None,
+            line: None,
+            steps: 0,
         }
     }
 
     /// A sample stamped `boot_us` arrived at local time `local_us`.
     pub fn observe(&mut self, local_us: u64, boot_us: u64) {
-        let off = local_us as i64 - boot_us as i64;
-        if local_us.saturating_sub(self.bucket_start_us) >= self.window_us {
-            self.previous_min = self.current_min;
-            self.current_min = None;
-            self.bucket_start_us = local_us;
+        let (Ok(local), Ok(boot)) = (i64::try_from(local_us), i64::try_from(boot_us)) else {
+            return; // not a time either clock can reach
+        };
+        let p = Point {
+            local_us: local,
+            off_us: local - boot,
+        };
+        let mut start = *self.bucket_start_us.get_or_insert(local);
+        if local - start >= BUCKET_US as i64 {
+            if let Some(done) = self.current.take() {
+                self.push(done);
+            }
+            start = local;
+            self.bucket_start_us = Some(start);
         }
-        self.current_min = Some(self.current_min.map_or(off, |m| m.min(off)));
+        // Least delayed once the drift at the fitted rate is taken out: over
+        // a bucket a 5 % rate difference moves the offset by 25 ms, far more
+        // than the delays being compared.
+        let skew = self.line.map_or(0.0, |l| l.skew);
+        let detrended = |q: &Point| q.off_us as f64 - skew * (q.local_us - start) as f64;
+        if self.current.is_none_or(|c| detrended(&p) < detrended(&c)) {
+            self.current = Some(p);
+        }
+    }
+
+    /// A finished bucket's minimum: into the ring, and refit.
+    fn push(&mut self, p: Point) {
+        // Only a fitted rate can tell a step from a fast clock's drift.
+        if let Some(l) = self.line.filter(|l| l.rated) {
+            let residual = p.off_us as f64 - l.at(p.local_us);
+            if residual < -STEP_US {
+                self.steps += 1;
+                self.len = 0;
+            }
+        }
+        self.ring[self.head] = p;
+        self.head = (self.head + 1) % BUCKETS;
+        self.len = (self.len + 1).min(BUCKETS);
+        self.line = self.fit();
+    }
+
+    fn points(&self) -> impl Iterator<Item = &Point> {
+        (0..self.len).map(move |k| &self.ring[(self.head + BUCKETS - 1 - k) % BUCKETS])
+    }
+
+    /// Least squares over the ring, once more without the buckets far above
+    /// the first line (stalls). With too short a history the rate is taken
+    /// as equal (skew 0) and the offset is the lowest minimum.
+    fn fit(&self) -> Option<Line> {
+        let newest = self.points().next()?;
+        let t0 = newest.local_us;
+        let span = self
+            .points()
+            .map(|p| (t0 - p.local_us) as f64)
+            .fold(0.0, f64::max);
+        if self.len < 3 || span < MIN_RATE_SPAN_US {
+            let a = self.points().map(|p| p.off_us).min()? as f64;
+            return Some(Line {
+                t0_us: t0,
+                a_us: a,
+                skew: 0.0,
+                rated: false,
+            });
+        }
+        let mut line = Self::least_squares(self.points(), t0)?;
+        let kept = self
+            .points()
+            .filter(|p| p.off_us as f64 - line.at(p.local_us) <= STALL_US);
+        if let Some(refit) = Self::least_squares(kept, t0) {
+            line = refit;
+        }
+        (line.skew.abs() <= MAX_SKEW).then_some(line)
+    }
+
+    fn least_squares<'a>(pts: impl Iterator<Item = &'a Point>, t0: i64) -> Option<Line> {
+        let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        // Offsets relative to the first point keep the sums well conditioned.
+        let mut y0 = None;
+        for p in pts {
+            let x = (p.local_us - t0) as f64;
+            let y = (p.off_us - *y0.get_or_insert(p.off_us)) as f64;
+            n += 1.0;
+            sx += x;
+            sy += y;
+            sxx += x * x;
+            sxy += x * y;
+        }
+        let den = n * sxx - sx * sx;
+        if n < 2.0 || den.abs() < 1e-9 {
+            return None;
+        }
+        let skew = (n * sxy - sx * sy) / den;
+        let a = (sy - skew * sx) / n + y0? as f64;
+        Some(Line {
+            t0_us: t0,
+            a_us: a,
+            skew,
+            rated: true,
+        })
     }
 
     /// Forget everything (autopilot reboot).
     pub fn reset(&mut self) {
-        self.current_min = None;
-        self.previous_min = None;
+        let steps = self.steps;
+        *self = BootClock::new();
+        self.steps = steps;
     }
 
-    fn offset(&self) -> Option<i64> {
-        match (self.current_min, self.previous_min) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
+    /// The offset `local − boot` at `local_us`: the fitted line, or the
+    /// bucket being filled where its least-delayed sample lies below the
+    /// line (carried forward at the fitted rate).
+    fn offset_at(&self, local_us: i64) -> Option<f64> {
+        let skew = self.line.map_or(0.0, |l| l.skew);
+        let from_current = self
+            .current
+            .map(|c| c.off_us as f64 + skew * (local_us - c.local_us) as f64);
+        match (self.line.map(|l| l.at(local_us)), from_current) {
+            (Some(l), Some(c)) => Some(l.min(c)),
+            (l, c) => l.or(c),
         }
     }
 
     /// The autopilot's boot time now, µs, once a sample has been seen.
     pub fn boot_now_us(&self, local_us: u64) -> Option<u64> {
-        self.offset()
-            .map(|off| (local_us as i64 - off).max(0) as u64)
+        let local = i64::try_from(local_us).ok()?;
+        let off = self.offset_at(local)?;
+        Some((local as f64 - off).round().max(0.0) as u64)
+    }
+
+    /// The autopilot's clock rate against ours (boot seconds per local
+    /// second), once a rate could be fitted.
+    pub fn rate(&self) -> Option<f64> {
+        self.line.filter(|l| l.rated).map(|l| 1.0 - l.skew)
     }
 }
 
@@ -83,15 +257,120 @@ pub fn answer(msg: &TIMESYNC_DATA, boot_now_us: u64) -> Option<TIMESYNC_DATA> {
 mod tests {
     use super::*;
 
+    /// A deterministic delay in [0, max_us): a small LCG.
+    fn jitter(k: u64, max_us: u64) -> u64 {
+        (k.wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407)
+            >> 33)
+            % max_us
+    }
+
+    /// 200 Hz samples for `secs` from an autopilot whose clock runs at
+    /// `rate` × ours, 1000 s behind it, each delayed 0.5–`max_delay` ms;
+    /// returns the clock and the last local time.
+    fn run(rate: f64, secs: f64, max_delay_us: u64) -> (BootClock, u64) {
+        let mut c = BootClock::new();
+        let n = (secs * 200.0) as u64;
+        let mut local = 0;
+        for k in 0..n {
+            let boot = (k as f64 * 5000.0 * rate) as u64;
+            let sent_local = 1_000_000_000 + k * 5000;
+            local = sent_local + 500 + jitter(k, max_delay_us);
+            c.observe(local, boot);
+        }
+        (c, local)
+    }
+
+    /// The boot time the autopilot's clock shows at local `t` (see `run`).
+    fn true_boot(rate: f64, local: u64) -> f64 {
+        (local as f64 - 1e9) * rate
+    }
+
     #[test]
     fn minimum_delay_sample_sets_the_offset() {
-        let mut c = BootClock::new(5_000_000);
+        let mut c = BootClock::new();
         // Boot time 1000 s behind local; delays 3, 1, 7 ms.
         for (k, delay) in [3000u64, 1000, 7000].iter().enumerate() {
             let boot = 10_000 + k as u64 * 5000;
             c.observe(boot + 1_000_000_000 + delay, boot);
         }
         assert_eq!(c.boot_now_us(1_000_100_000), Some(100_000 - 1000));
+        assert_eq!(c.rate(), None, "no rate from 10 ms of history");
+    }
+
+    #[test]
+    fn follows_a_clock_that_runs_slow_or_fast() {
+        for rate in [0.95, 0.999_95, 1.0, 1.25] {
+            let (c, local) = run(rate, 20.0, 5000);
+            let now = local + 3000;
+            let err = c.boot_now_us(now).unwrap() as f64 - true_boot(rate, now);
+            // The least delay is 0.5 ms: the mapping is that much late at most.
+            assert!(
+                (-1500.0..=0.0).contains(&err),
+                "rate {rate}: error {err} µs"
+            );
+            let fitted = c.rate().unwrap();
+            assert!((fitted - rate).abs() < 2e-4, "rate {rate}: fitted {fitted}");
+        }
+    }
+
+    #[test]
+    fn a_stalled_link_does_not_move_the_mapping() {
+        let rate = 0.97;
+        let mut c = BootClock::new();
+        let mut local = 0;
+        for k in 0..4000u64 {
+            let boot = (k as f64 * 5000.0 * rate) as u64;
+            // 1.2 s of every sample 150 ms late, 10 s in.
+            let stall = if (2000..2240).contains(&k) {
+                150_000
+            } else {
+                0
+            };
+            local = 1_000_000_000 + k * 5000 + 500 + jitter(k, 3000) + stall;
+            c.observe(local, boot);
+            if k == 2239 {
+                let err = c.boot_now_us(local).unwrap() as f64 - true_boot(rate, local);
+                assert!(err > -3000.0, "in the stall: {err} µs");
+            }
+        }
+        let err = c.boot_now_us(local).unwrap() as f64 - true_boot(rate, local);
+        assert!((-1500.0..=0.0).contains(&err), "{err} µs");
+        assert_eq!(c.steps, 0);
+    }
+
+    #[test]
+    fn a_clock_step_is_followed_at_once_and_restarts_the_fit() {
+        let rate = 0.95;
+        let mut c = BootClock::new();
+        let mut local = 0;
+        for k in 0..4000u64 {
+            // 10 s in, the autopilot's clock jumps 2 s ahead.
+            let jump = if k >= 2000 { 2_000_000.0 } else { 0.0 };
+            let boot = (k as f64 * 5000.0 * rate + jump) as u64;
+            local = 1_000_000_000 + k * 5000 + 500 + jitter(k, 3000);
+            c.observe(local, boot);
+            if k == 2001 {
+                let err = c.boot_now_us(local).unwrap() as f64 - true_boot(rate, local) - jump;
+                assert!(
+                    err.abs() < 3500.0,
+                    "just after the jump (one sample's delay): {err} µs"
+                );
+            }
+        }
+        let err = c.boot_now_us(local).unwrap() as f64 - true_boot(rate, local) - 2e6;
+        assert!((-1500.0..=0.0).contains(&err), "{err} µs");
+        assert_eq!(c.steps, 1);
+        assert!((c.rate().unwrap() - rate).abs() < 5e-4);
+    }
+
+    #[test]
+    fn reset_forgets_the_mapping() {
+        let (mut c, local) = run(0.95, 5.0, 1000);
+        assert!(c.boot_now_us(local).is_some());
+        c.reset();
+        assert_eq!(c.boot_now_us(local), None);
+        assert_eq!(c.rate(), None);
     }
 
     #[test]

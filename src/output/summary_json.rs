@@ -60,6 +60,11 @@ pub struct SummaryJson {
     pub autopilot_reboots: u64,
     /// Per aiding source (gps_pos, gps_vel, baro, mag_*, zero_velocity, …).
     pub aid: BTreeMap<&'static str, AidCounts>,
+    /// `run` only (null for a replay): IMU sample → estimate sent, ms, on
+    /// the autopilot's clock, and that clock's rate against ours.
+    pub latency_ms_p50: Option<f64>,
+    pub latency_ms_p99: Option<f64>,
+    pub autopilot_clock_rate: Option<f64>,
 }
 
 impl SummaryJson {
@@ -120,6 +125,9 @@ impl SummaryJson {
                     )
                 })
                 .collect(),
+            latency_ms_p50: None,
+            latency_ms_p99: None,
+            autopilot_clock_rate: None,
         }
     }
 
