@@ -90,6 +90,21 @@ impl Config {
         }
     }
 
+    /// Whether the config `path` names (a file; the presets and the
+    /// embedded default are not the user's choice) sets `section.key` —
+    /// what the autopilot's own parameters must not override. A file that
+    /// cannot be read or parsed sets nothing ([`Config::load`] says why).
+    pub fn file_sets(path: Option<&Path>, section: &str, key: &str) -> bool {
+        let Some(p) = path.filter(|p| !matches!(p.to_str(), Some("px4" | "ardupilot"))) else {
+            return false;
+        };
+        std::fs::read_to_string(p)
+            .ok()
+            .and_then(|t| parse_table(&t, "").ok())
+            .and_then(|t| t.get(section)?.as_table()?.get(key).cloned())
+            .is_some()
+    }
+
     /// The estimator's part of the config.
     pub fn estimator_options(&self) -> EstimatorOptions {
         self.estimator.clone()
@@ -291,6 +306,31 @@ mod tests {
         ] {
             assert_eq!(Config::from_toml_str(&c.to_toml(), "printed").unwrap(), c);
         }
+    }
+
+    #[test]
+    fn file_sets_tells_a_users_key_from_a_presets() {
+        let dir = std::env::temp_dir().join(format!("mavnav-file-sets-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let with = dir.join("with.toml");
+        std::fs::write(&with, "[gps]\ndelay_ms = 80.0\n").unwrap();
+        let without = dir.join("without.toml");
+        std::fs::write(&without, "[gps]\nvel_noise_mps = 0.2\n").unwrap();
+        assert!(Config::file_sets(Some(&with), "gps", "delay_ms"));
+        assert!(!Config::file_sets(Some(&without), "gps", "delay_ms"));
+        // The presets and the embedded default are not the user's choice.
+        assert!(!Config::file_sets(
+            Some(Path::new("px4")),
+            "gps",
+            "delay_ms"
+        ));
+        assert!(!Config::file_sets(None, "gps", "delay_ms"));
+        assert!(!Config::file_sets(
+            Some(&dir.join("absent.toml")),
+            "gps",
+            "delay_ms"
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -109,6 +109,8 @@ pub async fn run_demo_with(
             record: o.record.clone(),
             stop_on_signals: false,
             summary_json: None,
+            // The embedded default: the mock's EKF2_GPS_DELAY applies.
+            gps_delay_given: false,
         },
     )
     .await?;

@@ -219,6 +219,11 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                     status_to_stderr: true,
                     record: record.clone(),
                     stop_on_signals: true,
+                    gps_delay_given: mavnav::config::Config::file_sets(
+                        cli.config.as_deref(),
+                        "gps",
+                        "delay_ms",
+                    ),
                     summary_json: summary_json
                         .clone()
                         .map(|p| (p, cli.config.as_ref().map(|c| c.display().to_string()))),

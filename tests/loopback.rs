@@ -58,6 +58,35 @@ fn px4_flavour_full_survey_is_accepted_by_px4_rules_and_accurate() {
     assert!(r.report.fusion.why.contains("no ODOMETRY echo"));
 }
 
+/// The px4 preset guesses PX4's default EKF2_GPS_DELAY (110 ms); this PX4
+/// (like its SIH simulator) has a receiver with no latency and says so in
+/// its parameters. mavnav reads them and uses 0 ms; a config file that sets
+/// `gps.delay_ms` would be kept.
+#[test]
+fn px4_parameters_replace_the_presets_gps_delay() {
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.gps.latency_ms = 0.0;
+    sc.duration_s = Some(60.0);
+    let cfg = Config::load(Some(std::path::Path::new("px4"))).unwrap();
+    assert_eq!(cfg.estimator.gps.delay_ms, 110.0);
+    let r = runtime()
+        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 10.0, None, false))
+        .unwrap();
+    println!("{}\n{}", r.score, r.report);
+    assert!(r.score.autopilot.params_answered >= 3, "{}", r.score);
+    assert_eq!(r.report.gps_delay_from, Some("EKF2_GPS_DELAY"));
+    assert_eq!(r.report.gps_delay_ms, 0.0);
+    assert_eq!(r.report.imu_integ_rate_hz, Some(sc.imu.rate_hz));
+    assert_eq!(r.report.ev_delay_ms, Some(0.0));
+    assert!(
+        r.report
+            .to_string()
+            .contains("GPS latency 0 ms (the autopilot's EKF2_GPS_DELAY)")
+    );
+    let e = &r.score.estimates;
+    assert!(e.vel_mps.rms() < 0.1, "vel {}", e.vel_mps.rms());
+}
+
 #[test]
 fn ardupilot_flavour_full_survey_at_50_hz_is_accepted_by_ardupilot_rules() {
     let sc = Scenario::load("survey").unwrap();

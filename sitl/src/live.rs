@@ -210,11 +210,12 @@ impl fmt::Display for LiveScore {
         )?;
         writeln!(
             f,
-            "commands: intervals accepted {}, denied {}, unsupported {}; TIMESYNC answered {}; reboots {}; ignored while rebooting {}",
+            "commands: intervals accepted {}, denied {}, unsupported {}; TIMESYNC answered {}; parameters read {}; reboots {}; ignored while rebooting {}",
             a.intervals_accepted,
             a.intervals_denied,
             a.commands_unsupported,
             a.timesync_answered,
+            a.params_answered,
             a.reboots,
             a.ignored_while_rebooting
         )?;

@@ -162,6 +162,24 @@ impl Estimator {
         self.aids.statuses()
     }
 
+    /// The GPS receiver latency now in use, ms (the configured one, or
+    /// what [`Estimator::set_gps_delay_ms`] set).
+    pub fn gps_delay_ms(&self) -> f64 {
+        self.opts.gps.delay_ms
+    }
+
+    /// Use receiver latency `delay_ms` from now on (learned from the
+    /// autopilot's parameters): a value outside the config's own range
+    /// (0–1000 ms) or not finite is refused.
+    pub fn set_gps_delay_ms(&mut self, delay_ms: f64) -> bool {
+        if !(delay_ms.is_finite() && (0.0..=1000.0).contains(&delay_ms)) {
+            return false;
+        }
+        self.opts.gps.delay_ms = delay_ms;
+        self.aids.gps.set_delay_ms(delay_ms, &self.opts);
+        true
+    }
+
     pub fn gps_resets(&self) -> u64 {
         self.aids.gps.resets
     }

@@ -21,6 +21,7 @@
 //! writes what came in to a tlog (`--record`).
 
 pub mod autopilot_fusion;
+pub mod autopilot_params;
 mod recorder;
 mod report;
 mod sender;
@@ -59,6 +60,9 @@ pub struct RunLimits {
     /// Write the end-of-run summary as JSON here (`run --summary-json`),
     /// with what `--config` named.
     pub summary_json: Option<(std::path::PathBuf, Option<String>)>,
+    /// The user's config file sets `gps.delay_ms`: the autopilot's own
+    /// GPS-delay parameter is then reported, not applied ([`autopilot_params`]).
+    pub gps_delay_given: bool,
 }
 
 /// SIGINT and SIGTERM as streams (registered once, so a signal that comes
@@ -107,7 +111,14 @@ pub async fn run_live(
     url: &LinkUrl,
     limits: RunLimits,
 ) -> anyhow::Result<LiveReport> {
-    let mut s = Session::open(cfg, url, limits.record_sent, limits.record.as_deref()).await?;
+    let mut s = Session::open(
+        cfg,
+        url,
+        limits.record_sent,
+        limits.record.as_deref(),
+        limits.gps_delay_given,
+    )
+    .await?;
     let start = s.start();
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     let deadline = limits.duration.map(|d| start + d);
@@ -173,6 +184,10 @@ pub async fn run_live(
         summary.latency_ms_p50 = report.latency.quantile_ms(0.5);
         summary.latency_ms_p99 = report.latency.quantile_ms(0.99);
         summary.autopilot_clock_rate = report.clock_rate;
+        summary.gps_latency_ms = report.gps_delay_ms;
+        if report.gps_delay_from.is_some() {
+            summary.gps_latency_source = "autopilot parameter EKF2_GPS_DELAY";
+        }
         summary.write(path)?;
         tracing::info!(path = %path.display(), "summary written (JSON)");
     }

@@ -126,6 +126,13 @@ pub struct LiveReport {
     /// fitted, and how often its clock stepped.
     pub clock_rate: Option<f64>,
     pub clock_steps: u64,
+    /// The GPS latency in use at the end, ms, and the autopilot parameter
+    /// it came from (`None`: the config's).
+    pub gps_delay_ms: f64,
+    pub gps_delay_from: Option<&'static str>,
+    /// PX4's IMU_INTEG_RATE (Hz) and EKF2_EV_DELAY (ms), when read.
+    pub imu_integ_rate_hz: Option<f64>,
+    pub ev_delay_ms: Option<f64>,
     /// The last [`RECENT_S`] ticks (the status line's).
     pub(super) recent: Recent,
     pub mode: Option<NavMode>,
@@ -311,6 +318,25 @@ impl std::fmt::Display for LiveReport {
                 .map(|v| format!("{v:.1}"))
                 .unwrap_or("-".into())
         )?;
+        writeln!(
+            f,
+            "  GPS latency {} ms ({})",
+            self.gps_delay_ms,
+            self.gps_delay_from
+                .map(|p| format!("the autopilot's {p}"))
+                .unwrap_or("the config's gps.delay_ms".into())
+        )?;
+        if let (Some(ev), Some(p50)) = (self.ev_delay_ms, self.latency.quantile_ms(0.5)) {
+            writeln!(
+                f,
+                "  EKF2_EV_DELAY {ev} ms; estimates reach the autopilot p50 {p50:.1} ms after their sample{}",
+                if (ev - p50).abs() > 10.0 {
+                    format!(": set EKF2_EV_DELAY ≈ {p50:.0}")
+                } else {
+                    String::new()
+                }
+            )?;
+        }
         writeln!(
             f,
             "  autopilot clock: {}; steps {}",

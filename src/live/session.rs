@@ -15,6 +15,7 @@ use crate::decode::options::ImuSource;
 use crate::estimator::{Estimator, EstimatorCounters, NavMode, ResetReason};
 use crate::link::{Link, LinkUrl, Received};
 use crate::live::autopilot_fusion::FusionMonitor;
+use crate::live::autopilot_params::{AutopilotParams, Family, Learned};
 use crate::live::recorder::Recorder;
 use crate::live::report::{LiveReport, SentRecord};
 use crate::live::sender::{Sender, heartbeat, statustext};
@@ -23,6 +24,7 @@ use crate::live::streams::{
     stream_requests,
 };
 use crate::live::timesync::{BootClock, answer};
+use crate::output::odometry::FramePreset;
 use crate::pipeline::{Event, Pipeline};
 use crate::sample::SensorKind;
 use crate::wire::heartbeat::is_autopilot_heartbeat;
@@ -30,7 +32,7 @@ use crate::wire::heartbeat::is_autopilot_heartbeat;
 /// HEARTBEAT, GPS_GLOBAL_ORIGIN, SCALED_IMU, COMMAND_ACK, HIGHRES_IMU,
 /// TIMESYNC, ESTIMATOR_STATUS, STATUSTEXT, ODOMETRY (the autopilot's: PX4's
 /// loopback echo of ours).
-const LIVE_MSG_IDS: [u32; 9] = [0, 49, 26, 77, 105, 111, 230, 253, 331];
+const LIVE_MSG_IDS: [u32; 10] = [0, 22, 49, 26, 77, 105, 111, 230, 253, 331];
 /// GPS_GLOBAL_ORIGIN is asked for (MAV_CMD_REQUEST_MESSAGE) this often until
 /// one comes: the estimator anchors its frame at the autopilot's origin
 /// (`filter.follow_autopilot_origin`), which the autopilot announces only
@@ -66,6 +68,12 @@ pub(super) struct Session<'a> {
     out_records: Vec<SentRecord>,
     record_sent: bool,
     recorder: Option<Recorder>,
+    /// The autopilot's parameters that tell the filter something.
+    params: AutopilotParams,
+    /// The user's config file sets `gps.delay_ms` (kept over the autopilot's).
+    gps_delay_given: bool,
+    /// The IMU rate that arrives was compared with the one asked (once per boot).
+    imu_rate_checked: bool,
     pub(super) report: LiveReport,
 }
 
@@ -78,6 +86,7 @@ impl<'a> Session<'a> {
         url: &LinkUrl,
         record_sent: bool,
         record: Option<&Path>,
+        gps_delay_given: bool,
     ) -> anyhow::Result<Session<'a>> {
         let o = &cfg.output;
         let recorder = record.map(Recorder::create).transpose()?;
@@ -111,6 +120,9 @@ impl<'a> Session<'a> {
             out_records: Vec::with_capacity(8),
             record_sent,
             recorder,
+            params: AutopilotParams::default(),
+            gps_delay_given,
+            imu_rate_checked: false,
             report,
         })
     }
@@ -137,6 +149,8 @@ impl<'a> Session<'a> {
         self.poll_ekf_status();
         self.imu_fallback();
         self.request_origin();
+        self.request_params();
+        self.check_imu_rate();
         let now_seen = self.fusion.seen(self.sender.preset);
         if now_seen.fusion != self.report.fusion.fusion {
             info!(fusion = now_seen.fusion.name(), why = %now_seen.why, "fusion by the autopilot");
@@ -169,6 +183,91 @@ impl<'a> Session<'a> {
             {
                 self.report.stream_requests += 1;
             }
+        }
+    }
+
+    /// Read the autopilot's parameters that tell the filter something
+    /// ([`AutopilotParams`]), asking again until answered.
+    fn request_params(&mut self) {
+        let (Some(target), Some(preset)) = (self.autopilot_sysid, self.sender.preset) else {
+            return;
+        };
+        if !self.params.started() {
+            self.params.start(match preset {
+                FramePreset::Px4 => Family::Px4,
+                FramePreset::ArduPilot => Family::ArduPilot,
+            });
+        }
+        let (requests, given_up) = self.params.due(Instant::now(), target);
+        for r in requests {
+            let _ = self.link.send(&MavMessage::PARAM_REQUEST_READ(r));
+        }
+        for name in given_up {
+            info!("the autopilot did not answer for parameter {name}: not used");
+        }
+    }
+
+    /// A parameter value the autopilot answered with: applied or said.
+    fn on_param(&mut self, learned: Learned) {
+        let Learned { name, value } = learned;
+        match name {
+            "EKF2_GPS_DELAY" if self.gps_delay_given => info!(
+                "the autopilot's EKF2_GPS_DELAY is {value} ms; the config file's gps.delay_ms {} ms is kept",
+                self.est.gps_delay_ms()
+            ),
+            "EKF2_GPS_DELAY" => {
+                let before = self.est.gps_delay_ms();
+                if self.est.set_gps_delay_ms(value) {
+                    self.report.gps_delay_from = Some(name);
+                    if (before - value).abs() > 0.5 {
+                        info!(
+                            "the autopilot's EKF2_GPS_DELAY is {value} ms: GPS fixes are taken as valid that long                              before their stamp (was {before} ms; set gps.delay_ms in a config file to choose)"
+                        );
+                    }
+                } else {
+                    warn!(
+                        "the autopilot's EKF2_GPS_DELAY {value} ms is out of range (0–1000): not used"
+                    );
+                }
+            }
+            "IMU_INTEG_RATE" => self.report.imu_integ_rate_hz = Some(value),
+            "EKF2_EV_DELAY" => self.report.ev_delay_ms = Some(value),
+            _ => info!(
+                "the autopilot's {name} is {value} ms (said only: 0 there means the receiver driver's own lag)"
+            ),
+        }
+    }
+
+    /// Ten seconds into a boot's IMU stream, once: the rate that arrives
+    /// against the one asked, and why it may differ.
+    fn check_imu_rate(&mut self) {
+        let k = SensorKind::Imu;
+        if self.imu_rate_checked || !self.requested {
+            return;
+        }
+        let Some((a, b)) = self.report.span_us[k.index()] else {
+            return;
+        };
+        if b.saturating_sub(a) < 10_000_000 {
+            return;
+        }
+        self.imu_rate_checked = true;
+        let (Some(got), asked) = (self.report.rate_hz(k), self.cfg.output.imu_rate_hz) else {
+            return;
+        };
+        if got < 0.9 * asked {
+            let why = match (self.sender.preset, self.report.imu_integ_rate_hz) {
+                (Some(FramePreset::Px4), Some(integ)) => format!(
+                    "PX4 sends HIGHRES_IMU once per IMU integration (IMU_INTEG_RATE {integ} Hz: a whole number of                      sensor samples each, so a 250 Hz sensor gives 125 Hz)"
+                ),
+                (Some(FramePreset::Px4), None) => {
+                    "PX4 sends HIGHRES_IMU once per IMU integration (IMU_INTEG_RATE)".to_string()
+                }
+                _ => "the autopilot's IMU stream is slower, or the link is full".to_string(),
+            };
+            warn!(
+                "the IMU arrives at {got:.0} Hz, {asked} Hz asked: {why}; the filter integrates at the rate that comes"
+            );
         }
     }
 
@@ -238,6 +337,8 @@ impl<'a> Session<'a> {
             self.report.reboots += 1;
             self.clock.reset();
             self.clock_rate_said = false;
+            self.params.reboot();
+            self.imu_rate_checked = false;
             self.sender.reboot();
             self.requested = false; // re-request the streams
             self.origin_seen = false; // and the origin
@@ -298,6 +399,11 @@ impl<'a> Session<'a> {
             }
             MavMessage::SCALED_IMU(m) if Some(frame.sysid) == self.autopilot_sysid => {
                 self.clock.observe(local_us, m.time_boot_ms as u64 * 1000);
+            }
+            MavMessage::PARAM_VALUE(p) if from_autopilot => {
+                if let Some(l) = self.params.on_value(p) {
+                    self.on_param(l);
+                }
             }
             MavMessage::GPS_GLOBAL_ORIGIN(_) if from_autopilot => {
                 if !self.origin_seen {
@@ -448,6 +554,7 @@ impl<'a> Session<'a> {
         report.gps_resets = est.gps_resets();
         report.baro_resets = est.baro_resets();
         report.rest = crate::replay::rest_line(&est.counters);
+        report.gps_delay_ms = est.gps_delay_ms();
         (report, est.counters)
     }
 }

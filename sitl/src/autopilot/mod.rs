@@ -409,6 +409,14 @@ impl Autopilot {
                         .timesync_answer(ts, boot_us, &mut self.timesync);
                 }
             }
+            MavMessage::PARAM_REQUEST_READ(q) if for_us(q.target_system, q.target_component) => {
+                let end = q.param_id.iter().position(|&b| b == 0).unwrap_or(16);
+                let name = std::str::from_utf8(&q.param_id[..end]).unwrap_or("");
+                if let Some(v) = self.behaviour.parameter(name) {
+                    self.stats.params_answered += 1;
+                    self.send(&MavMessage::PARAM_VALUE(v), t_s, out);
+                }
+            }
             MavMessage::ODOMETRY(_)
             | MavMessage::VISION_POSITION_ESTIMATE(_)
             | MavMessage::VISION_SPEED_ESTIMATE(_) => self.take_estimate(&r.msg, boot_us),

@@ -45,6 +45,8 @@ pub struct AutopilotStats {
     pub commands_unsupported: u64,
     /// TIMESYNC requests answered.
     pub timesync_answered: u64,
+    /// PARAM_REQUEST_READs answered with a PARAM_VALUE.
+    pub params_answered: u64,
     /// Companion HEARTBEATs.
     pub companion_heartbeats: u64,
     /// Messages ignored because the autopilot was rebooting.

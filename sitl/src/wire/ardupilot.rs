@@ -10,8 +10,8 @@
 //! starts or stops using the companion's estimate.
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavMessage, MavSeverity, RAW_IMU_DATA, SCALED_IMU_DATA, SCALED_IMU2_DATA,
-    TIMESYNC_DATA,
+    MavAutopilot, MavMessage, MavParamType, MavSeverity, PARAM_VALUE_DATA, RAW_IMU_DATA,
+    SCALED_IMU_DATA, SCALED_IMU2_DATA, TIMESYNC_DATA,
 };
 use nalgebra::Vector3;
 
@@ -159,6 +159,13 @@ impl ArduPilot {
 }
 
 impl FlavourBehaviour for ArduPilot {
+    /// GPS1_DELAY_MS 0: "the receiver driver's own lag" (ArduPilot's
+    /// default); integers as the nearest float (PARAM_ENCODE_C_CAST).
+    fn parameter(&self, name: &str) -> Option<PARAM_VALUE_DATA> {
+        (name == "GPS1_DELAY_MS")
+            .then(|| common::param_value(name, 0.0, MavParamType::MAV_PARAM_TYPE_INT16, 0, 1))
+    }
+
     fn heartbeat_autopilot(&self) -> MavAutopilot {
         MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
     }

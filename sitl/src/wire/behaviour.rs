@@ -4,7 +4,7 @@
 //! ([`super::behaviour_of`]) and asks it, instead of matching on the flavour.
 //! Everything both flavours do alike stays in the autopilot.
 
-use mavlink::dialects::common::{MavAutopilot, MavMessage, TIMESYNC_DATA};
+use mavlink::dialects::common::{MavAutopilot, MavMessage, PARAM_VALUE_DATA, TIMESYNC_DATA};
 
 use crate::acceptance::Rules;
 use crate::scenario::Scenario;
@@ -57,6 +57,12 @@ pub trait FlavourBehaviour: Send {
 
     /// The rules its EKF applies to incoming estimates.
     fn rules(&self) -> Rules;
+
+    /// The PARAM_VALUE it answers a PARAM_REQUEST_READ of `name` with
+    /// (`None`: a name it does not have, left unanswered). The few
+    /// parameters a companion reads to know its data: their values are
+    /// what the scenario simulates, as a correctly set-up autopilot holds.
+    fn parameter(&self, name: &str) -> Option<PARAM_VALUE_DATA>;
 
     /// A TIMESYNC answer (`tc1` ≠ 0) to one of its requests arrived at boot
     /// time `boot_us`.

@@ -274,6 +274,28 @@ pub fn message_interval(message_id: u32, interval_us: i32) -> MavMessage {
     })
 }
 
+/// PARAM_VALUE of `name` (index `index` of `count`): `value` as the
+/// autopilot encodes it for `param_type`.
+pub fn param_value(
+    name: &str,
+    value: f32,
+    param_type: mavlink::dialects::common::MavParamType,
+    index: u16,
+    count: u16,
+) -> mavlink::dialects::common::PARAM_VALUE_DATA {
+    let mut id = [0u8; 16];
+    for (d, b) in id.iter_mut().zip(name.bytes()) {
+        *d = b;
+    }
+    mavlink::dialects::common::PARAM_VALUE_DATA {
+        param_value: value,
+        param_count: count,
+        param_index: index,
+        param_id: id.into(),
+        param_type,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

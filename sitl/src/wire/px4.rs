@@ -12,7 +12,7 @@
 
 use mavlink::dialects::common::{
     EstimatorStatusFlags, HIGHRES_IMU_DATA, HighresImuUpdatedFlags, MavAutopilot, MavMessage,
-    ODOMETRY_DATA, TIMESYNC_DATA,
+    MavParamType, ODOMETRY_DATA, PARAM_VALUE_DATA, TIMESYNC_DATA,
 };
 use nalgebra::Vector3;
 
@@ -78,6 +78,10 @@ pub struct Px4 {
     odom_loopback: bool,
     /// With `MAV_ODOM_LP`: the last accepted ODOMETRY, stamped as PX4 would, not yet echoed.
     echo: Option<ODOMETRY_DATA>,
+    /// EKF2_GPS_DELAY: the simulated receiver's latency, ms.
+    gps_delay_ms: f64,
+    /// IMU_INTEG_RATE: the simulated IMU's rate, Hz.
+    imu_integ_rate_hz: f64,
 }
 
 impl Px4 {
@@ -87,6 +91,8 @@ impl Px4 {
             pos_sigma_m: sc.onboard.pos_sigma_m,
             odom_loopback: sc.px4_odom_loopback,
             echo: None,
+            gps_delay_ms: sc.gps.latency_ms,
+            imu_integ_rate_hz: sc.imu.rate_hz,
         }
     }
 }
@@ -114,6 +120,23 @@ impl FlavourBehaviour for Px4 {
             // companion's (the mock sends only the echo).
             (id::ODOMETRY, period_us(30.0)),
         ]
+    }
+
+    /// Floats as floats; PX4 sends an integer's bytes in the float's place
+    /// (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE).
+    fn parameter(&self, name: &str) -> Option<PARAM_VALUE_DATA> {
+        use MavParamType as T;
+        let (value, t, index) = match name {
+            "EKF2_GPS_DELAY" => (self.gps_delay_ms as f32, T::MAV_PARAM_TYPE_REAL32, 0),
+            "EKF2_EV_DELAY" => (0.0, T::MAV_PARAM_TYPE_REAL32, 1),
+            "IMU_INTEG_RATE" => (
+                f32::from_bits(self.imu_integ_rate_hz.round() as i32 as u32),
+                T::MAV_PARAM_TYPE_INT32,
+                2,
+            ),
+            _ => return None,
+        };
+        Some(common::param_value(name, value, t, index, 3))
     }
 
     /// PX4 stamps the fix when its driver receives it (boot clock).

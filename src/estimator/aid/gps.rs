@@ -347,6 +347,15 @@ impl GpsAid {
     }
 }
 
+impl GpsAid {
+    /// A receiver latency learned while running (the autopilot's own
+    /// parameter, e.g. PX4's EKF2_GPS_DELAY), counted against the IMU's lag
+    /// as at construction. Fixes already fused stay as they were.
+    pub fn set_delay_ms(&mut self, delay_ms: f64, o: &EstimatorOptions) {
+        self.opts.delay_ms = super::source::lag_adjusted_delay_ms(delay_ms, o);
+    }
+}
+
 impl AidSource for GpsAid {
     /// The receiver latency is counted against the IMU's own lag (see
     /// `aid::source::lag_adjusted_delay_ms`).
