@@ -35,6 +35,8 @@ pub const UNIX_THRESHOLD_US: u64 = 1_000_000_000_000_000;
 pub const UNIX_MAX_US: u64 = 4_102_444_800_000_000;
 /// A new SYSTEM_TIME pairing that moves the UNIX offset by more than this re-syncs it.
 pub const UNIX_RESYNC_US: i64 = 10_000;
+/// Re-syncs are logged at most this often (boot time, µs).
+const RESYNC_LOG_EVERY_US: u64 = 60_000_000;
 
 /// Why a SYSTEM_TIME's UNIX time was not used.
 pub const UNIX_TIME_BEYOND_2100: Rejected = Rejected {
@@ -91,6 +93,9 @@ pub struct Clock {
     since_suspect: Option<Mappings>,
     /// How many times the UNIX offset was re-synced (after the first).
     pub unix_resyncs: u64,
+    /// When a re-sync was last logged (boot µs), and the count then.
+    resync_said_at_boot_us: Option<u64>,
+    resyncs_said: u64,
 }
 
 impl Clock {
@@ -98,12 +103,14 @@ impl Clock {
     pub fn reset(&mut self) {
         self.now = Mappings::default();
         self.since_suspect = None;
+        self.resync_said_at_boot_us = None;
     }
 
     /// The autopilot rebooted: the old boot's mappings are gone, what was
     /// learned since the reboot was suspected stays.
     pub fn reboot(&mut self) {
         self.now = self.since_suspect.take().unwrap_or_default();
+        self.resync_said_at_boot_us = None;
     }
 
     /// Whether a reboot is suspected (a stamp far behind, not yet
@@ -153,7 +160,22 @@ impl Clock {
         match self.now.pair(off) {
             Some(moved) => {
                 self.unix_resyncs += 1;
-                tracing::info!("SYSTEM_TIME: UNIX − boot offset moved by {moved} µs; re-synced");
+                // An autopilot whose boot clock runs at another rate than its
+                // UNIX clock (PX4's SITL: the simulated boot clock is a few
+                // per cent slow) re-syncs every few seconds: said once a
+                // minute of boot time, with the count, not each time.
+                let due = self
+                    .resync_said_at_boot_us
+                    .is_none_or(|t| boot_us.saturating_sub(t) >= RESYNC_LOG_EVERY_US);
+                if due {
+                    let since = self.unix_resyncs - self.resyncs_said;
+                    tracing::info!(
+                        "SYSTEM_TIME: UNIX − boot offset moved by {moved} µs; re-synced ({since} re-syncs since the last said; \
+                         steady re-syncs mean the autopilot's UNIX and boot clocks run at different rates)"
+                    );
+                    self.resync_said_at_boot_us = Some(boot_us);
+                    self.resyncs_said = self.unix_resyncs;
+                }
             }
             None if first => tracing::debug!("SYSTEM_TIME: UNIX − boot = {off} µs"),
             None => {}
