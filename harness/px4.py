@@ -62,6 +62,9 @@ a translation over the 5 s on the ground before arming (all are NED):
                              ODOMETRY reset_counter steps
   mavnav                     latency p50/p99, the autopilot clock rate and
                              the IMU rate, from its summary JSON
+PX4 sends HIGHRES_IMU (mavnav's input) with EKF2's estimated gyro, accel
+and mag biases subtracted: fusing mavnav closes a loop through them
+(`ulog.ekf2_biases_in_highres_imu` has their size).
 Latency as PX4 sees it (vehicle_visual_odometry timestamp − timestamp_sample,
 which is mavnav's time_usec through PX4's timesync) is in `ulog`; PX4's
 timesync needs 500 TIMESYNC exchanges (50 s) before it converges, before
@@ -224,7 +227,9 @@ class Flight:
                     d = [row[1 + k] - (p[1 + k] + p[4 + k] * dt) for k in range(3)]
                     if math.sqrt(sum(x * x for x in d)) > 0.25:
                         self.ekf_jumps.append((now,) + tuple(d))
-                        self.event(f"LOCAL_POSITION_NED jump {math.sqrt(sum(x * x for x in d)):.2f} m")
+                        if len(self.ekf_jumps) <= 5:
+                            print(f"  [{now - self.t0:6.1f} s] LOCAL_POSITION_NED jump {math.sqrt(sum(x * x for x in d)):.2f} m"
+                                  + (" (further ones counted, not printed)" if len(self.ekf_jumps) == 5 else ""), flush=True)
             self._last_lpos = (msg.time_boot_ms, row)
             self.ekf.append(row)
         elif t == "ODOMETRY":
@@ -470,10 +475,13 @@ def score(f):
                               "quality_min": min(quality, default=None), "frames": sorted(f.odom_frames),
                               "rate_hz": len(odo_rows) / (t_down - t_up) if t_down > t_up else None},
         "per_segment": per_segment,
-        "resets": {
-            "ekf_local_position_jumps": [[round(t - f.t0, 1)] + [round(x, 3) for x in d] for t, *d in f.ekf_jumps],
-            "px4_odometry_reset_counter_changes": [[round(t - f.t0, 1), c] for t, c in f.px4_odom_resets],
-            "mavnav_odometry_reset_counter_changes": resets,
+        "resets": {  # each list: its first 200 entries; n_*: how many
+            "n_ekf_local_position_jumps": len(f.ekf_jumps),
+            "ekf_local_position_jumps": [[round(t - f.t0, 1)] + [round(x, 3) for x in d] for t, *d in f.ekf_jumps[:200]],
+            "n_px4_odometry_reset_counter_changes": len(f.px4_odom_resets),
+            "px4_odometry_reset_counter_changes": [[round(t - f.t0, 1), c] for t, c in f.px4_odom_resets[:200]],
+            "n_mavnav_odometry_reset_counter_changes": len(resets),
+            "mavnav_odometry_reset_counter_changes": resets[:200],
         },
         "frame_offsets_m": {"ekf_minus_truth": off_ekf, "odometry_minus_truth": off_odom},
     }, off_ekf, off_odom
@@ -546,6 +554,7 @@ def plot(f, off_ekf, off_odom, path):
     lim = [math.hypot(e[1], e[2]) for e in ee + oe]
     if lim:
         axs[0].set_ylim(0, max(0.3, 1.5 * sorted(lim)[int(0.99 * (len(lim) - 1))]))
+    axs[0].set_xlim(a0 - 10 - f.t0, a1 - f.t0)
     fig.suptitle(f"PX4 SIH, source {f.source}")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -606,6 +615,14 @@ def ulog_summary(out_dir, truth_csv):
                                          "heading_reset_counter") if k in lp}
         res["local_position_reset_times_s"] = {k: [round(float(t) * 1e-6, 2) for t in lp["timestamp"][1:][np.diff(lp[k]) != 0]]
                                                for k in ("xy_reset_counter", "z_reset_counter") if k in lp}
+    sb = topics.get("estimator_sensor_bias")
+    if sb is not None and len(sb["timestamp"]) > 0:
+        # PX4's HIGHRES_IMU (mavnav's IMU and magnetometer) is sent with these EKF2 estimates subtracted.
+        def norm(k):
+            return np.sqrt(sum(sb[f"{k}[{i}]"].astype(np.float64) ** 2 for i in range(3)))
+        res["ekf2_biases_in_highres_imu"] = {
+            k: {"max_norm": float(np.max(norm(k))), "last": [float(sb[f"{k}[{i}]"][-1]) for i in range(3)]}
+            for k in ("gyro_bias", "accel_bias", "mag_bias") if f"{k}[0]" in sb}
     vo = topics.get("vehicle_visual_odometry")
     if vo is not None:
         lag = (vo["timestamp"].astype(np.int64) - vo["timestamp_sample"].astype(np.int64)) * 1e-3
@@ -629,17 +646,17 @@ def ulog_summary(out_dir, truth_csv):
     # Truth on PX4's boot clock (the IMU's in mavnav_in.tlog), for `mavnav score`.
     g, lv, at = (topics.get("vehicle_global_position_groundtruth"), topics.get("vehicle_local_position_groundtruth"),
                  topics.get("vehicle_attitude_groundtruth"))
-    if g is not None and lv is not None and at is not None and len(g["timestamp"]) > 1:
-        t = g["timestamp"].astype(np.float64)
+    if g is not None and lv is not None and at is not None and len(lv["timestamp"]) > 1:
+        # The local groundtruth is logged at 50 Hz, the global one at 10: rows at the local one's instants.
+        t = lv["timestamp"].astype(np.float64)
         ip = lambda d, k: np.interp(t, d["timestamp"].astype(np.float64), d[k])  # noqa: E731
-        vn, ve, vd = ip(lv, "vx"), ip(lv, "vy"), ip(lv, "vz")
+        lat, lon, alt = ip(g, "lat"), ip(g, "lon"), ip(g, "alt")
+        vn, ve, vd = lv["vx"], lv["vy"], lv["vz"]
         q = [ip(at, f"q[{i}]") for i in range(4)]
         qn = np.sqrt(sum(x * x for x in q))
-        q = [x / qn for x in q]
-        lat0, lon0, alt0 = g["lat"][0], g["lon"][0], g["alt"][0]
-        x = np.radians(g["lat"] - lat0) * 6378137.0
-        y = np.radians(g["lon"] - lon0) * 6378137.0 * math.cos(math.radians(lat0))
-        z = -(g["alt"] - alt0)
+        sg = np.where(q[0] < 0, -1.0, 1.0)  # the same rotation with w ≥ 0
+        q = [sg * x / qn for x in q]
+        x, y, z = lv["x"] - lv["x"][0], lv["y"] - lv["y"][0], lv["z"] - lv["z"][0]
         w, qx, qy, qz = q
         roll = np.degrees(np.arctan2(2 * (w * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)))
         pitch = np.degrees(np.arcsin(np.clip(2 * (w * qy - qz * qx), -1, 1)))
@@ -647,7 +664,7 @@ def ulog_summary(out_dir, truth_csv):
         with open(truth_csv, "w") as out:
             out.write("time_usec,lat_deg,lon_deg,alt_m,x_m,y_m,z_m,vn,ve,vd,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg\n")
             for i in range(len(t)):
-                out.write(f"{int(t[i])},{g['lat'][i]:.9f},{g['lon'][i]:.9f},{g['alt'][i]:.4f},{x[i]:.4f},{y[i]:.4f},{z[i]:.4f},"
+                out.write(f"{int(t[i])},{lat[i]:.9f},{lon[i]:.9f},{alt[i]:.4f},{x[i]:.4f},{y[i]:.4f},{z[i]:.4f},"
                           f"{vn[i]:.4f},{ve[i]:.4f},{vd[i]:.4f},{w[i]:.7f},{qx[i]:.7f},{qy[i]:.7f},{qz[i]:.7f},"
                           f"{roll[i]:.4f},{pitch[i]:.4f},{yaw[i]:.4f}\n")
         res["truth_csv"] = {"rows": len(t), "rate_hz": float(len(t) / ((t[-1] - t[0]) * 1e-6))}
@@ -730,9 +747,11 @@ def print_table(r):
         print(f"  {ax}  pos RMS {f(d['pos_rms_m'], 3)} m (σ {f(d['pos_sigma_mean_m'], 3)}, in 2σ {f(d['pos_within_2sigma'])})   "
               f"vel RMS {f(d['vel_rms_mps'], 3)} m/s (σ {f(d['vel_sigma_mean_mps'], 3)}, in 2σ {f(d['vel_within_2sigma'])})")
     rs = s["resets"]
-    print(f"resets: EKF2 LOCAL_POSITION_NED jumps {len(rs['ekf_local_position_jumps'])}, PX4 ODOMETRY reset_counter "
-          f"{[c for _, c in rs['px4_odometry_reset_counter_changes']]}, mavnav reset_counter "
-          f"{[c for _, c in rs['mavnav_odometry_reset_counter_changes']]}")
+    def steps(k):
+        v = [c for _, c in rs[k]]
+        return f"{rs['n_' + k]} values {v[:8]}{' …' if len(v) > 8 else ''}"
+    print(f"resets: EKF2 LOCAL_POSITION_NED jumps {rs['n_ekf_local_position_jumps']}; PX4 ODOMETRY reset_counter "
+          f"{steps('px4_odometry_reset_counter_changes')}; mavnav reset_counter {steps('mavnav_odometry_reset_counter_changes')}")
     m = r.get("mavnav_summary_json") or {}
     print(f"mavnav: latency p50/p99 {m.get('latency_ms_p50')}/{m.get('latency_ms_p99')} ms, autopilot clock "
           f"{m.get('autopilot_clock_rate')}, IMU {m.get('imu_rate_hz')} Hz, rest {m.get('rest_s')} s, jumps {m.get('jumps')}")
@@ -817,29 +836,38 @@ def main():
         bad = {k: (v, f.params.get(k)) for k, v in params.items() if f.params.get(k) is None or abs(float(f.params[k]) - float(v)) > 1e-6}
         if bad:
             print(f"  parameters not as asked (asked, read back): {bad}", flush=True)
-        print("waiting for EKF2's horizontal position, pre-arm checks and mavnav's ODOMETRY", flush=True)
+        print("waiting for EKF2's horizontal position and mavnav's ODOMETRY", flush=True)
         start = time.time()
         while True:
             f.pump(1.0)
             flags = f.est_flags[-1][1] if f.est_flags else 0
             odom_live = f.last_odom_wall is not None and time.time() - f.last_odom_wall < 1.0
-            ready = (flags & EST_POS_HORIZ_REL) and (flags & EST_VEL_HORIZ) and f.health_ok and odom_live
+            ready = (flags & EST_POS_HORIZ_REL) and (flags & EST_VEL_HORIZ) and odom_live
             if ready and time.time() - t_mavnav >= a.min_ground_s:
                 break
             if time.time() - start > a.ready_timeout_s:
                 raise RuntimeError(f"not ready after {a.ready_timeout_s} s: ESTIMATOR_STATUS flags {flags:#x}, "
-                                   f"pre-arm {'ok' if f.health_ok else 'failing'}, ODOMETRY {'live' if odom_live else 'not coming'}")
+                                   f"ODOMETRY {'live' if odom_live else 'not coming'}")
             if mavnav.poll() is not None:
                 raise RuntimeError(f"mavnav exited ({mavnav.returncode}): see {a.out}/mavnav.log")
-        f.event("ready")
-        f.pump(6.0)  # ground time for the frame tie
-        g = f.ekf_mean(2.0)
-        n0, e0, d_ground = g
-        dT = d_ground - a.height_m
+        f.event("EKF2 and mavnav ready")
+        n0, e0, d_ground = f.ekf_mean(1.0)
         f.setpoint = (n0, e0, d_ground)
         f.pump(1.5)  # setpoints streaming before the switch
         res = f.command_ack(mavutil.mavlink.MAV_CMD_DO_SET_MODE, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
         f.event(f"OFFBOARD: {res}")
+        # The pre-arm bit is for the current mode (AUTO.LOITER needs a global position): asked in OFFBOARD.
+        start = time.time()
+        while not f.health_ok:
+            f.pump(1.0)
+            if time.time() - start > max(60.0, a.ready_timeout_s - (time.time() - t_mavnav)):
+                raise RuntimeError(f"pre-arm checks failing in OFFBOARD after {time.time() - start:.0f} s (see statustext)")
+        f.event("pre-arm checks pass")
+        f.pump(6.0)  # ground time for the frame tie
+        n0, e0, d_ground = f.ekf_mean(2.0)
+        dT = d_ground - a.height_m
+        f.setpoint = (n0, e0, d_ground)
+        f.pump(0.5)
         t_up = None
         for attempt in range(5):
             res = f.command_ack(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)

@@ -77,10 +77,11 @@ impl Pipeline {
         let d = &cfg.decode;
         Pipeline {
             decoder: Decoder::new(d),
-            timeline: Timeline::with_gps_lateness(
+            timeline: Timeline::with_lateness(
                 d.reorder_window_ms,
                 d.reboot_jump_ms,
                 d.gps_late_ms,
+                d.baro_late_ms,
             ),
             spans: [SensorSpan::default(); SensorKind::COUNT],
             autopilot_estimates: 0,
@@ -356,6 +357,13 @@ impl fmt::Display for Summary {
                 d.unix_resyncs
             )?;
         }
+        if d.px4_bias_restored + d.px4_bias_not_one_imu > 0 {
+            writeln!(
+                f,
+                "  PX4 HIGHRES_IMU with EKF2's bias added back (from SCALED_IMU): {}; left as they came (SCALED_IMU is another IMU): {}",
+                d.px4_bias_restored, d.px4_bias_not_one_imu
+            )?;
+        }
         let t = &self.timeline;
         let per_kind = |c: &PerKind<u64>| {
             TimelineStats::per_kind(c)
@@ -365,10 +373,10 @@ impl fmt::Display for Summary {
         };
         writeln!(
             f,
-            "  reorder buffer: duplicates dropped: {}; late dropped: {}; late GPS passed on: {}; released early (buffer full): {}; reboots: {}",
+            "  reorder buffer: duplicates dropped: {}; late dropped: {}; late passed on (GPS, baro): {}; released early (buffer full): {}; reboots: {}",
             per_kind(&t.duplicates),
             per_kind(&t.late),
-            t.late_passed,
+            per_kind(&t.late_passed),
             t.forced,
             t.reboots
         )?;

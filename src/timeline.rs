@@ -56,9 +56,10 @@ pub struct TimelineStats {
     pub released: PerKind<u64>,
     pub duplicates: PerKind<u64>,
     pub late: PerKind<u64>,
-    /// GPS fixes that came after later samples were released and were passed
-    /// on at once (the estimator fuses them against its state history).
-    pub late_passed: u64,
+    /// GPS fixes and baro samples that came after later samples were
+    /// released and were passed on at once (the estimator fuses them
+    /// against its state history), per kind.
+    pub late_passed: PerKind<u64>,
     /// Released before their window ran out because the buffer was full.
     pub forced: u64,
     pub reboots: u64,
@@ -98,7 +99,9 @@ enum Verdict {
 pub struct Timeline {
     window_us: u64,
     reboot_jump_us: u64,
-    gps_late_us: u64,
+    /// How late a sample of each kind may come and still be passed on (µs;
+    /// 0: dropped). Only kinds fused against the state history: GPS, baro.
+    late_us: PerKind<u64>,
     buf: VecDeque<Sample>,
     newest_us: Option<u64>,
     last_released_us: Option<u64>,
@@ -115,20 +118,25 @@ pub struct Timeline {
 
 impl Timeline {
     pub fn new(reorder_window_ms: u32, reboot_jump_ms: u32) -> Timeline {
-        Timeline::with_gps_lateness(reorder_window_ms, reboot_jump_ms, 0)
+        Timeline::with_lateness(reorder_window_ms, reboot_jump_ms, 0, 0)
     }
 
-    /// As [`Timeline::new`], passing GPS fixes up to `gps_late_ms` behind the
-    /// released samples straight on instead of dropping them.
-    pub fn with_gps_lateness(
+    /// As [`Timeline::new`], passing GPS fixes up to `gps_late_ms` and baro
+    /// samples up to `baro_late_ms` behind the released samples straight on
+    /// instead of dropping them.
+    pub fn with_lateness(
         reorder_window_ms: u32,
         reboot_jump_ms: u32,
         gps_late_ms: u32,
+        baro_late_ms: u32,
     ) -> Timeline {
+        let mut late_us = [0; SensorKind::COUNT];
+        late_us[SensorKind::Gps.index()] = gps_late_ms as u64 * 1000;
+        late_us[SensorKind::Baro.index()] = baro_late_ms as u64 * 1000;
         Timeline {
             window_us: reorder_window_ms as u64 * 1000,
             reboot_jump_us: reboot_jump_ms as u64 * 1000,
-            gps_late_us: gps_late_ms as u64 * 1000,
+            late_us,
             buf: VecDeque::with_capacity(CAPACITY),
             newest_us: None,
             last_released_us: None,
@@ -276,15 +284,13 @@ impl Timeline {
             && t < lr
         {
             // A GPS fix arrives after its time of validity by the receiver
-            // latency plus the stream period; holding every IMU sample that
-            // long would delay the estimate. The estimator fuses a fix
-            // against its state history at the fix's time, so a late fix is
-            // passed on at once (still in order among fixes).
-            if s.kind() == SensorKind::Gps
-                && lr - t <= self.gps_late_us
-                && self.last_released_per_kind[k].is_none_or(|p| t > p)
-            {
-                self.stats.late_passed += 1;
+            // latency plus the stream period, and some baros long after
+            // their stamp (PX4's SIH: 150 ms); holding every IMU sample that
+            // long would delay the estimate. The estimator fuses both
+            // against its state history at the sample's time, so a late one
+            // is passed on at once (still in order among its kind).
+            if lr - t <= self.late_us[k] && self.last_released_per_kind[k].is_none_or(|p| t > p) {
+                self.stats.late_passed[k] += 1;
                 self.last_released_per_kind[k] = Some(t);
                 out(TimelineEvent::Sample(s));
                 return;

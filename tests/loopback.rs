@@ -87,6 +87,70 @@ fn px4_parameters_replace_the_presets_gps_delay() {
     assert!(e.vel_mps.rms() < 0.1, "vel {}", e.vel_mps.rms());
 }
 
+/// A 250 Hz IMU asked for at 200 Hz: a stream scheduler that sends on the
+/// sensor's ticks (PX4's SITL, and the mock) grants 125 Hz. mavnav sees the
+/// rate that comes, knows PX4's IMU_INTEG_RATE, and asks for that instead.
+#[test]
+fn px4_imu_asked_again_at_its_integration_rate() {
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.imu.rate_hz = 250.0;
+    sc.duration_s = Some(70.0);
+    let cfg = Config::embedded_default();
+    assert_eq!(cfg.output.imu_rate_hz, 200.0);
+    let r = runtime()
+        .block_on(run_demo(&cfg, &sc, Flavour::Px4, 5.0, None, false))
+        .unwrap();
+    println!("{}\n{}", r.score, r.report);
+    assert_eq!(r.report.imu_integ_rate_hz, Some(250.0));
+    assert_eq!(r.report.asked_hz[0], 250.0, "{}", r.report);
+    let got = r.report.recent_imu_rate_hz().unwrap();
+    assert!((got - 250.0).abs() < 5.0, "IMU {got} Hz at the end");
+}
+
+/// PX4's HIGHRES_IMU lacks EKF2's bias estimates, which wander as EKF2
+/// learns (the mock subtracts a wander of ±0.2 m/s², ±2 mrad/s, ±0.02 G).
+/// mavnav asks for SCALED_IMU too and adds the difference back: its
+/// estimate is that of the sensor's IMU, not of one whose bias moves.
+#[test]
+fn px4_highres_imu_gets_ekf2s_bias_back() {
+    let mut sc = Scenario::load("survey").unwrap();
+    sc.px4_ekf2_bias_wander = true;
+    sc.duration_s = Some(150.0);
+    let run = |restore: bool| {
+        let mut cfg = Config::embedded_default();
+        cfg.decode.restore_px4_bias = restore;
+        cfg.decode.restore_px4_mag_bias = restore;
+        let r = runtime()
+            .block_on(run_demo(&cfg, &sc, Flavour::Px4, 10.0, None, false))
+            .unwrap();
+        println!("restore {restore}:\n{}\n{}", r.score, r.report);
+        r
+    };
+    let (on, off) = (run(true), run(false));
+    let (e_on, e_off) = (&on.score.estimates, &off.score.estimates);
+    assert!(
+        on.score
+            .autopilot
+            .sent_by_name
+            .get("SCALED_IMU")
+            .copied()
+            .unwrap_or(0)
+            > 3000
+    );
+    assert!(e_on.tilt_deg.rms() < 0.5, "tilt {}", e_on.tilt_deg.rms());
+    assert!(e_on.vel_mps.rms() < 0.1, "vel {}", e_on.vel_mps.rms());
+    // Without: the wander is in the estimate.
+    assert!(
+        e_off.tilt_deg.rms() > 1.5 * e_on.tilt_deg.rms()
+            || e_off.yaw_deg.rms() > 1.5 * e_on.yaw_deg.rms(),
+        "tilt {} / {}, yaw {} / {}",
+        e_off.tilt_deg.rms(),
+        e_on.tilt_deg.rms(),
+        e_off.yaw_deg.rms(),
+        e_on.yaw_deg.rms()
+    );
+}
+
 #[test]
 fn ardupilot_flavour_full_survey_at_50_hz_is_accepted_by_ardupilot_rules() {
     let sc = Scenario::load("survey").unwrap();

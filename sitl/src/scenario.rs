@@ -75,6 +75,12 @@ pub struct Scenario {
     /// PX4 `MAV_ODOM_LP`: stream back the ODOMETRY received (default off, as on PX4).
     #[serde(default)]
     pub px4_odom_loopback: bool,
+    /// PX4's HIGHRES_IMU has EKF2's bias estimates subtracted (SCALED_IMU
+    /// not): with this, the mock subtracts a slowly wandering "EKF2 bias"
+    /// (accel ±0.2 m/s², gyro ±2 mrad/s, mag ±0.02 G; periods of minutes,
+    /// as EKF2's moved on PX4's SIH). Default off.
+    #[serde(default)]
+    pub px4_ekf2_bias_wander: bool,
     /// How much of the vehicle's state (armed flag, land detector) the
     /// autopilot sends: `full` (default), `armed` or `none`
     /// (see `vehicle_state`).

@@ -32,12 +32,29 @@ struct Entry {
     default_us: Option<u64>,
     interval_us: Option<u64>,
     next_due_us: u64,
+    /// PX4's rule: when it was last sent (its `_last_sent`).
+    last_sent_us: Option<u64>,
+}
+
+/// How a flavour decides that a stream is due.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Schedule {
+    /// Due every interval, catching up within the slack: the average rate
+    /// is the one asked whatever the tick (ArduPilot's scheduler, roughly).
+    CatchUp,
+    /// PX4's `MavlinkStream::update` rule, evaluated on the simulator's
+    /// ticks as PX4's SITL does in lockstep: due once `dt > interval − 0.3 ×
+    /// loop delay / 10`; then `last += interval` if `dt < 1.5 × interval`,
+    /// else `last = now`. On a 4 ms tick a 5 ms interval (200 Hz) is sent
+    /// every second tick: 125 Hz, as PX4's SITL grants.
+    Px4Loop { loop_delay_us: u64 },
 }
 
 /// The stream schedule of one autopilot.
 #[derive(Debug, Clone)]
 pub struct StreamTable {
     entries: Vec<Entry>,
+    schedule: Schedule,
 }
 
 /// The interval of a stream at `hz`, µs.
@@ -49,7 +66,7 @@ impl StreamTable {
     /// A schedule starting from `defaults`, `(message id, interval µs)`
     /// (`None`: known but off until asked); a flavour's defaults come from
     /// [`crate::wire::FlavourBehaviour::default_streams`].
-    pub fn new(defaults: Vec<(u32, Option<u64>)>) -> Self {
+    pub fn new(defaults: Vec<(u32, Option<u64>)>, schedule: Schedule) -> Self {
         Self {
             entries: defaults
                 .into_iter()
@@ -58,8 +75,10 @@ impl StreamTable {
                     default_us: d,
                     interval_us: d,
                     next_due_us: 0,
+                    last_sent_us: None,
                 })
                 .collect(),
+            schedule,
         }
     }
 
@@ -68,6 +87,7 @@ impl StreamTable {
         for e in &mut self.entries {
             e.interval_us = e.default_us;
             e.next_due_us = 0;
+            e.last_sent_us = None;
         }
     }
 
@@ -80,6 +100,21 @@ impl StreamTable {
         let Some(iv) = e.interval_us else {
             return false;
         };
+        if let Schedule::Px4Loop { loop_delay_us } = self.schedule {
+            let Some(last) = e.last_sent_us else {
+                e.last_sent_us = Some(now_us); // never sent: at once
+                return true;
+            };
+            if last > now_us {
+                return false;
+            }
+            let dt = now_us - last;
+            if dt <= iv.saturating_sub(loop_delay_us / 10 * 3) {
+                return false;
+            }
+            e.last_sent_us = Some(if 3 * iv > 2 * dt { last + iv } else { now_us });
+            return true;
+        }
         if now_us + tol_us < e.next_due_us {
             return false;
         }
@@ -107,6 +142,7 @@ impl StreamTable {
             Some((interval_us as u64).max(1000))
         };
         e.next_due_us = now_us;
+        e.last_sent_us = None;
         MavResult::MAV_RESULT_ACCEPTED
     }
 
@@ -128,7 +164,8 @@ mod tests {
 
     fn defaults(flavour: Flavour) -> StreamTable {
         let sc = Scenario::load("survey").unwrap();
-        StreamTable::new(behaviour_of(flavour, &sc).default_streams(&sc))
+        let b = behaviour_of(flavour, &sc);
+        StreamTable::new(b.default_streams(&sc), b.stream_schedule())
     }
 
     #[test]

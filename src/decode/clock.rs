@@ -65,9 +65,15 @@ struct Mappings {
 }
 
 impl Mappings {
-    fn saw_boot_time(&mut self, boot_us: u64, arrival_unix_us: Option<u64>) {
+    /// `fresh`: the message was sent as soon as it was stamped (an IMU
+    /// sample, SYSTEM_TIME), so its arrival maps onto boot time; an older
+    /// stamp (a baro sample PX4's SIH sends 150 ms after its time, an
+    /// estimate) only starts the mapping when there is none.
+    fn saw_boot_time(&mut self, boot_us: u64, arrival_unix_us: Option<u64>, fresh: bool) {
         self.latest_boot_us = Some(boot_us);
-        if let Some(a) = arrival_unix_us {
+        if let Some(a) = arrival_unix_us
+            && (fresh || self.arrival_minus_boot_us.is_none())
+        {
             self.arrival_minus_boot_us = Some(a as i128 - boot_us as i128);
         }
     }
@@ -123,11 +129,27 @@ impl Clock {
         }
     }
 
-    /// A message stamped `boot_us` arrived at `arrival_unix_us`.
+    /// A message stamped `boot_us` as it was sent (an IMU sample,
+    /// SYSTEM_TIME) arrived at `arrival_unix_us`: the arrival mapping
+    /// follows it.
     pub fn saw_boot_time(&mut self, boot_us: u64, arrival_unix_us: Option<u64>) {
-        self.now.saw_boot_time(boot_us, arrival_unix_us);
+        self.saw(boot_us, arrival_unix_us, true);
+    }
+
+    /// A message whose stamp may be older than its sending (a baro sample,
+    /// an attitude or position estimate) arrived: its boot time is the
+    /// latest seen, but the arrival mapping stays the fresh messages'. On
+    /// PX4's SIH the baro comes 150 ms after its stamp: mapping a GPS fix
+    /// stamped 0 (arrival time) from it put the fix 150 ms early after
+    /// every baro sample and on time after every IMU sample.
+    pub fn saw_sample_time(&mut self, boot_us: u64, arrival_unix_us: Option<u64>) {
+        self.saw(boot_us, arrival_unix_us, false);
+    }
+
+    fn saw(&mut self, boot_us: u64, arrival_unix_us: Option<u64>, fresh: bool) {
+        self.now.saw_boot_time(boot_us, arrival_unix_us, fresh);
         if let Some(m) = self.since_suspect.as_mut() {
-            m.saw_boot_time(boot_us, arrival_unix_us);
+            m.saw_boot_time(boot_us, arrival_unix_us, fresh);
         }
     }
 

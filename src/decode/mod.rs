@@ -36,6 +36,7 @@ pub mod gps;
 pub mod imu;
 mod messages;
 pub mod options;
+pub mod px4_bias;
 mod source;
 mod stats;
 mod system;
@@ -79,6 +80,8 @@ pub struct Decoder {
     last_highres_baro: Option<u32>,
     last_int_mag: Option<[i16; 3]>,
     last_gps_time_usec: Option<u64>,
+    /// EKF2's biases, added back to PX4's HIGHRES_IMU ([`px4_bias`]).
+    px4_bias: px4_bias::Px4BiasRestore,
     /// The autopilot's origin said before any time-stamped message (as it
     /// answers a request on connect): handed on with the first boot time.
     pending_origin: Option<NavOrigin>,
@@ -110,6 +113,7 @@ impl Decoder {
             last_highres_baro: None,
             last_int_mag: None,
             last_gps_time_usec: None,
+            px4_bias: px4_bias::Px4BiasRestore::new(cfg.restore_px4_mag_bias),
             pending_origin: None,
             logged: BTreeSet::new(),
             stats: DecodeStats {
@@ -139,6 +143,7 @@ impl Decoder {
     /// what the clock learned since the reboot was suspected.
     pub fn reboot(&mut self) {
         self.clock.reboot();
+        self.px4_bias.reset();
         self.last_highres_mag = None;
         self.last_highres_baro = None;
         self.last_int_mag = None;
@@ -263,7 +268,7 @@ impl Decoder {
             MavMessage::GPS_RAW_INT(m) => self.gps(0, m.time_usec, &raw_gps!(m), name, origin, out),
             MavMessage::GPS2_RAW(m) => self.gps(1, m.time_usec, &raw_gps!(m), name, origin, out),
             MavMessage::ATTITUDE(m) => {
-                self.clock.saw_boot_time(m.time_boot_ms as u64 * 1000, a);
+                self.clock.saw_sample_time(m.time_boot_ms as u64 * 1000, a);
                 if self.att_lock.admit(AttFamily::Euler) {
                     self.emit_estimate(autopilot::from_attitude(&m), name, origin, out);
                 } else {
@@ -271,13 +276,13 @@ impl Decoder {
                 }
             }
             MavMessage::ATTITUDE_QUATERNION(m) => {
-                self.clock.saw_boot_time(m.time_boot_ms as u64 * 1000, a);
+                self.clock.saw_sample_time(m.time_boot_ms as u64 * 1000, a);
                 if self.att_lock.admit(AttFamily::Quaternion) {
                     self.emit_estimate(autopilot::from_attitude_quaternion(&m), name, origin, out);
                 }
             }
             MavMessage::LOCAL_POSITION_NED(m) => {
-                self.clock.saw_boot_time(m.time_boot_ms as u64 * 1000, a);
+                self.clock.saw_sample_time(m.time_boot_ms as u64 * 1000, a);
                 self.emit_estimate(autopilot::from_local_position(&m), name, origin, out);
             }
             MavMessage::GPS_GLOBAL_ORIGIN(m) => {
@@ -383,7 +388,10 @@ impl Decoder {
         }
         self.clock
             .saw_boot_time(m.time_usec, origin.arrival_unix_us);
-        let parts = imu::from_highres(m);
+        let mut parts = imu::from_highres(m);
+        if self.restoring_px4_bias() {
+            self.restore_px4_bias(&mut parts);
+        }
         match parts.imu {
             Ok(Some(s)) => {
                 if self.imu_lock.admit(ImuFamily::Highres) {
@@ -439,6 +447,32 @@ impl Decoder {
         }
     }
 
+    /// Whether EKF2's biases are added back to HIGHRES_IMU: a PX4, and
+    /// `decode.restore_px4_bias`.
+    fn restoring_px4_bias(&self) -> bool {
+        self.cfg.restore_px4_bias && self.stats.autopilot_family.as_deref() == Some("PX4")
+    }
+
+    /// HIGHRES_IMU's parts plus EKF2's bias, once known ([`px4_bias`]).
+    fn restore_px4_bias(&mut self, parts: &mut imu::HighresParts) {
+        if let Ok(Some(s)) = parts.imu.as_mut() {
+            self.px4_bias
+                .on_highres(s.time_us, &s.accel_mps2, &s.gyro_radps);
+            if let Some(b) = self.px4_bias.bias() {
+                s.accel_mps2 += b.accel_mps2;
+                s.gyro_radps += b.gyro_radps;
+            }
+        }
+        if let Ok(Some(f)) = parts.mag.as_mut() {
+            self.px4_bias.on_highres_mag(f.time_us, &f.field_gauss);
+            if let Some(c) = self.px4_bias.mag_correction() {
+                f.field_gauss += c;
+            }
+        }
+        self.stats.px4_bias_restored = self.px4_bias.restored;
+        self.stats.px4_bias_not_one_imu = self.px4_bias.not_one_imu;
+    }
+
     fn int_imu(
         &mut self,
         instance: u8,
@@ -452,6 +486,12 @@ impl Decoder {
             return self.ignore(name, "other IMU instance");
         }
         self.clock.saw_boot_time(m.time_us, arrival);
+        if family == ImuFamily::Scaled && self.restoring_px4_bias() {
+            let s = imu::int_to_imu(m);
+            let mag = imu::int_to_mag(m).map(|x| x.field_gauss);
+            self.px4_bias
+                .on_scaled(m.time_us, &s.accel_mps2, &s.gyro_radps, mag.as_ref());
+        }
         if !self.imu_lock.admit(family) {
             return self.ignore(name, "IMU: another source in use or awaited");
         }
@@ -481,7 +521,7 @@ impl Decoder {
             return self.ignore(name, "other barometer instance");
         }
         self.clock
-            .saw_boot_time(time_boot_ms as u64 * 1000, origin.arrival_unix_us);
+            .saw_sample_time(time_boot_ms as u64 * 1000, origin.arrival_unix_us);
         match baro::to_sample(time_boot_ms, press_abs, temperature) {
             Ok(s) if self.baro_lock.admit(BaroFamily::Scaled) => {
                 out(Decoded::Sample(Sample::Baro(s)))

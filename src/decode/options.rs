@@ -56,6 +56,16 @@ pub struct DecodeOptions {
     /// GPS fixes up to this far behind the released samples, ms, are passed
     /// on (the estimator fuses them at their time of validity) instead of dropped.
     pub gps_late_ms: u32,
+    /// Baro samples up to this far behind, ms, likewise (fused against the
+    /// state history at their time; PX4's SIH sends them 150 ms late).
+    pub baro_late_ms: u32,
+    /// On a PX4, add EKF2's bias estimates back to HIGHRES_IMU's accel and
+    /// gyro (they are subtracted there; SCALED_IMU has the IMU without
+    /// them): `decode::px4_bias`.
+    pub restore_px4_bias: bool,
+    /// Likewise the magnetometer: only the bias's movement since it was
+    /// first known (SCALED_IMU's field is uncalibrated).
+    pub restore_px4_mag_bias: bool,
 }
 
 impl DecodeOptions {
@@ -74,6 +84,7 @@ impl DecodeOptions {
         v.int("gps_instance", self.gps_instance as i64, 0, 1)?;
         v.int("reorder_window_ms", self.reorder_window_ms as i64, 0, 2000)?;
         v.int("gps_late_ms", self.gps_late_ms as i64, 0, 2000)?;
+        v.int("baro_late_ms", self.baro_late_ms as i64, 0, 2000)?;
         v.int("reboot_jump_ms", self.reboot_jump_ms as i64, 100, 60_000)?;
         Ok(())
     }

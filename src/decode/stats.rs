@@ -30,6 +30,10 @@ pub struct DecodeStats {
     /// The IMU message family in use at the end.
     pub imu_source: Option<&'static str>,
     pub unix_resyncs: u64,
+    /// PX4 HIGHRES_IMU samples with EKF2's bias added back, and those left
+    /// as they came because SCALED_IMU is another IMU (`decode::px4_bias`).
+    pub px4_bias_restored: u64,
+    pub px4_bias_not_one_imu: u64,
 }
 
 /// Where a frame came from, for log lines.

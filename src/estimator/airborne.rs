@@ -221,6 +221,17 @@ impl Airborne {
         self.retake_ground = false;
     }
 
+    /// The autopilot says, freshly, that the vehicle is on the ground: its
+    /// land detector (landed state ON_GROUND) or its HEARTBEAT (disarmed).
+    pub fn autopilot_says_on_ground(&self, time_us: u64) -> bool {
+        let fresh = |t: u64| fresh(time_us, t, STATE_FRESH_US);
+        match (self.landed, self.armed) {
+            (Some((l, t)), _) if fresh(t) => !l.in_air(),
+            (_, Some((false, t))) => fresh(t),
+            _ => false,
+        }
+    }
+
     /// In the air at `time_us`, and on what evidence; `None`: on the ground
     /// or not known to fly (the IMU's rest test decides).
     pub fn in_air(&mut self, time_us: u64) -> Option<InAir> {

@@ -364,6 +364,12 @@ impl Estimator {
         // Asked on every sample: the take-off latch follows the height.
         let in_air = self.airborne.in_air(time_us);
         self.in_air = in_air;
+        if let Some(st) = stats
+            && in_air.is_none()
+            && self.airborne.autopilot_says_on_ground(time_us)
+        {
+            self.rest.observe_ground_window(st);
+        }
         let gravity = self.filter.gravity_mps2();
         let Some(st) = stats.filter(|st| self.rest.is_rest(st, gravity)) else {
             return false;

@@ -78,7 +78,16 @@ pub struct RestDetector {
     sum_a: Vector3<f64>,
     sum_a2: Vector3<f64>,
     pushes_since_recompute: usize,
+    /// The IMU's noise floor: the lowest full-window std seen while the
+    /// autopilot said the vehicle was on the ground (∞ until then).
+    floor_gyro_std: f64,
+    floor_accel_std: f64,
 }
+
+/// A window is quiet up to this multiple of the IMU's measured noise floor…
+pub const NOISE_FLOOR_FACTOR: f64 = 2.0;
+/// … but the thresholds rise to at most this multiple of the configured ones.
+pub const NOISE_FLOOR_CAP: f64 = 4.0;
 
 /// Window statistics.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,7 +118,41 @@ impl RestDetector {
             sum_a: Vector3::zeros(),
             sum_a2: Vector3::zeros(),
             pushes_since_recompute: 0,
+            floor_gyro_std: f64::INFINITY,
+            floor_accel_std: f64::INFINITY,
         }
+    }
+
+    /// A window taken while the autopilot says the vehicle is on the ground
+    /// (landed state, or disarmed): its std bounds the IMU's noise floor.
+    /// A noisier IMU than the thresholds were set for (PX4's SIH: 0.12 m/s²
+    /// and 0.012 rad/s per 125 Hz sample, 3-D, against 0.1 and 0.01) would
+    /// otherwise never be quiet: no alignment at rest, no zero-velocity
+    /// update on the ground. Only with the autopilot's word: a floor learnt
+    /// in flight would let the flight's vibration pass as rest.
+    pub fn observe_ground_window(&mut self, s: &WindowStats) {
+        if s.span_s >= 0.8 * self.th.window_s && s.gyro_std.is_finite() && s.accel_std.is_finite() {
+            self.floor_gyro_std = self.floor_gyro_std.min(s.gyro_std);
+            self.floor_accel_std = self.floor_accel_std.min(s.accel_std);
+        }
+    }
+
+    /// The std thresholds in use: the configured ones, raised to
+    /// [`NOISE_FLOOR_FACTOR`] × the measured noise floor (at most
+    /// [`NOISE_FLOOR_CAP`] × the configured ones).
+    pub fn std_thresholds(&self) -> (f64, f64) {
+        let raise = |cfg: f64, floor: f64| {
+            if floor.is_finite() {
+                cfg.max(NOISE_FLOOR_FACTOR * floor)
+                    .min(NOISE_FLOOR_CAP * cfg)
+            } else {
+                cfg
+            }
+        };
+        (
+            raise(self.th.gyro_std_max_radps, self.floor_gyro_std),
+            raise(self.th.accel_std_max_mps2, self.floor_accel_std),
+        )
     }
 
     pub fn clear(&mut self) {
@@ -214,10 +257,11 @@ impl RestDetector {
 
     /// The rest test on window statistics already computed (`stats`).
     pub fn is_rest(&self, s: &WindowStats, gravity_mps2: f64) -> bool {
+        let (gyro_std_max, accel_std_max) = self.std_thresholds();
         s.span_s >= 0.8 * self.th.window_s
             && s.mean_gyro.norm() < self.th.gyro_max_radps
-            && s.gyro_std < self.th.gyro_std_max_radps
-            && s.accel_std < self.th.accel_std_max_mps2
+            && s.gyro_std < gyro_std_max
+            && s.accel_std < accel_std_max
             && (s.mean_accel.norm() - gravity_mps2).abs() < self.th.accel_norm_tolerance_mps2
     }
 }

@@ -20,8 +20,8 @@ use crate::live::recorder::Recorder;
 use crate::live::report::{LiveReport, SentRecord};
 use crate::live::sender::{Sender, heartbeat, statustext};
 use crate::live::streams::{
-    HIGHRES_FALLBACK_AFTER, HIGHRES_IMU_ID, SCALED_IMU_ID, request_message, set_interval,
-    stream_requests,
+    HIGHRES_FALLBACK_AFTER, HIGHRES_IMU_ID, SCALED_IMU_ID, imu_request, request_message,
+    set_interval, stream_requests,
 };
 use crate::live::timesync::{BootClock, answer};
 use crate::output::odometry::FramePreset;
@@ -38,6 +38,10 @@ const LIVE_MSG_IDS: [u32; 10] = [0, 22, 49, 26, 77, 105, 111, 230, 253, 331];
 /// (`filter.follow_autopilot_origin`), which the autopilot announces only
 /// when it sets it — a mavnav started later must ask.
 const ORIGIN_REQUEST_EVERY: Duration = Duration::from_secs(5);
+/// The IMU rate that arrives is checked this long after the streams were asked for.
+const IMU_RATE_CHECK_AFTER: Duration = Duration::from_secs(8);
+/// An IMU rate above this is not asked for (the filter's per-sample cost).
+const MAX_IMU_RATE_HZ: f64 = 1000.0;
 
 /// A live run in progress.
 pub(super) struct Session<'a> {
@@ -72,8 +76,12 @@ pub(super) struct Session<'a> {
     params: AutopilotParams,
     /// The user's config file sets `gps.delay_ms` (kept over the autopilot's).
     gps_delay_given: bool,
-    /// The IMU rate that arrives was compared with the one asked (once per boot).
+    /// The IMU rate that arrives was compared with the one asked (once per
+    /// boot), so long after the streams were asked for.
     imu_rate_checked: bool,
+    streams_requested_at: Option<Instant>,
+    /// SCALED_IMU was asked for because no HIGHRES_IMU came.
+    fell_back_to_scaled: bool,
     pub(super) report: LiveReport,
 }
 
@@ -123,6 +131,8 @@ impl<'a> Session<'a> {
             params: AutopilotParams::default(),
             gps_delay_given,
             imu_rate_checked: false,
+            streams_requested_at: None,
+            fell_back_to_scaled: false,
             report,
         })
     }
@@ -167,6 +177,7 @@ impl<'a> Session<'a> {
             && asked.elapsed() >= HIGHRES_FALLBACK_AFTER
         {
             self.highres_awaited = None;
+            self.fell_back_to_scaled = true;
             warn!(
                 "no HIGHRES_IMU {} s after asking for it: asking for SCALED_IMU instead \
                  (integer mrad/s and mg; set decode.imu_source to choose)",
@@ -238,37 +249,59 @@ impl<'a> Session<'a> {
         }
     }
 
-    /// Ten seconds into a boot's IMU stream, once: the rate that arrives
-    /// against the one asked, and why it may differ.
+    /// Once per boot, when the streams have run [`IMU_RATE_CHECK_AFTER`]:
+    /// the IMU rate that arrives (the last 5 s) against the one asked. PX4
+    /// sends HIGHRES_IMU at most once per `vehicle_imu` publication
+    /// (IMU_INTEG_RATE, Hz) and its stream scheduler sends on its loop's
+    /// ticks: asking a rate that is not the publication rate divided by a
+    /// whole number gets the next lower one (SITL, loop on the 250 Hz
+    /// simulator tick: 200 asked → 125 Hz). So on PX4, asked more than
+    /// arrives, HIGHRES_IMU is asked again at IMU_INTEG_RATE itself.
     fn check_imu_rate(&mut self) {
-        let k = SensorKind::Imu;
-        if self.imu_rate_checked || !self.requested {
-            return;
-        }
-        let Some((a, b)) = self.report.span_us[k.index()] else {
+        let (Some(since), Some(target)) = (self.streams_requested_at, self.autopilot_sysid) else {
             return;
         };
-        if b.saturating_sub(a) < 10_000_000 {
+        if self.imu_rate_checked || since.elapsed() < IMU_RATE_CHECK_AFTER {
             return;
         }
         self.imu_rate_checked = true;
-        let (Some(got), asked) = (self.report.rate_hz(k), self.cfg.output.imu_rate_hz) else {
+        let (Some(got), asked) = (
+            self.report.recent_imu_rate_hz(),
+            self.cfg.output.imu_rate_hz,
+        ) else {
             return;
         };
-        if got < 0.9 * asked {
-            let why = match (self.sender.preset, self.report.imu_integ_rate_hz) {
-                (Some(FramePreset::Px4), Some(integ)) => format!(
-                    "PX4 sends HIGHRES_IMU once per IMU integration (IMU_INTEG_RATE {integ} Hz: a whole number of                      sensor samples each, so a 250 Hz sensor gives 125 Hz)"
-                ),
-                (Some(FramePreset::Px4), None) => {
-                    "PX4 sends HIGHRES_IMU once per IMU integration (IMU_INTEG_RATE)".to_string()
-                }
-                _ => "the autopilot's IMU stream is slower, or the link is full".to_string(),
-            };
-            warn!(
-                "the IMU arrives at {got:.0} Hz, {asked} Hz asked: {why}; the filter integrates at the rate that comes"
-            );
+        if got >= 0.9 * asked {
+            return;
         }
+        let integ = self.report.imu_integ_rate_hz;
+        match (self.sender.preset, integ) {
+            (Some(FramePreset::Px4), Some(integ))
+                if integ > got * 1.1 && integ <= MAX_IMU_RATE_HZ && self.highres_asked() =>
+            {
+                warn!(
+                    "the IMU arrives at {got:.0} Hz, {asked} Hz asked: PX4 sends HIGHRES_IMU on its \
+                     IMU_INTEG_RATE ({integ} Hz) divided by a whole number; asking for {integ} Hz"
+                );
+                if self
+                    .link
+                    .send(&set_interval(target, HIGHRES_IMU_ID, integ))
+                    .is_ok()
+                {
+                    self.report.stream_requests += 1;
+                    self.report.asked_hz[0] = integ;
+                }
+            }
+            _ => warn!(
+                "the IMU arrives at {got:.0} Hz, {asked} Hz asked (the autopilot's IMU stream is \
+                 slower, or the link is full): the filter integrates at the rate that comes"
+            ),
+        }
+    }
+
+    /// Whether HIGHRES_IMU is the IMU message asked for.
+    fn highres_asked(&self) -> bool {
+        imu_request(self.cfg) == HIGHRES_IMU_ID && !self.fell_back_to_scaled
     }
 
     /// Ask for the autopilot's GPS_GLOBAL_ORIGIN until one comes.
@@ -339,6 +372,8 @@ impl<'a> Session<'a> {
             self.clock_rate_said = false;
             self.params.reboot();
             self.imu_rate_checked = false;
+            self.streams_requested_at = None;
+            self.fell_back_to_scaled = false;
             self.sender.reboot();
             self.requested = false; // re-request the streams
             self.origin_seen = false; // and the origin
@@ -455,6 +490,7 @@ impl<'a> Session<'a> {
                 }
             }
             self.requested = true;
+            self.streams_requested_at = Some(Instant::now());
         }
     }
 

@@ -11,6 +11,8 @@ use crate::output::odometry::FramePreset;
 pub(super) const HIGHRES_IMU_ID: u32 = 105;
 /// SCALED_IMU's message id.
 pub(super) const SCALED_IMU_ID: u32 = 26;
+/// SCALED_IMU's rate on a PX4, for EKF2's bias (slow: a 2 s low pass).
+pub(super) const PX4_SCALED_IMU_HZ: f64 = 50.0;
 /// Asked for HIGHRES_IMU and none came this long after: ask for SCALED_IMU.
 pub(super) const HIGHRES_FALLBACK_AFTER: std::time::Duration = std::time::Duration::from_secs(3);
 
@@ -49,6 +51,14 @@ pub(super) fn stream_requests(cfg: &Config, preset: FramePreset) -> Vec<(u32, f6
             FramePreset::ArduPilot => (193, 1.0), // EKF_STATUS_REPORT
         },
     ];
+    // PX4's HIGHRES_IMU lacks EKF2's bias estimates; SCALED_IMU has the IMU
+    // without them, and their difference restores it (`decode::px4_bias`).
+    if preset == FramePreset::Px4
+        && cfg.decode.restore_px4_bias
+        && imu_request(cfg) == HIGHRES_IMU_ID
+    {
+        v.push((SCALED_IMU_ID, PX4_SCALED_IMU_HZ));
+    }
     if o.timesync_rate_hz > 0.0 {
         v.push((111, o.timesync_rate_hz)); // TIMESYNC (faster convergence where supported)
     }

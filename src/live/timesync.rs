@@ -36,8 +36,10 @@ pub const BUCKETS: usize = 16;
 const STALL_US: f64 = 20_000.0;
 /// A bucket minimum this far below the fitted line: the clock stepped, µs.
 const STEP_US: f64 = 50_000.0;
-/// Skews beyond this are not a clock rate but a fit gone wrong (±50 %).
-const MAX_SKEW: f64 = 0.5;
+/// Rates outside these are not a clock but a fit gone wrong (a simulator
+/// may run 50 times slower or 100 times faster than wall time).
+const MIN_RATE: f64 = 0.02;
+const MAX_RATE: f64 = 100.0;
 /// The fit needs this much history to estimate a rate, µs.
 const MIN_RATE_SPAN_US: f64 = 1_500_000.0;
 
@@ -175,7 +177,9 @@ impl BootClock {
         if let Some(refit) = Self::least_squares(kept, t0) {
             line = refit;
         }
-        (line.skew.abs() <= MAX_SKEW).then_some(line)
+        (MIN_RATE..=MAX_RATE)
+            .contains(&(1.0 - line.skew))
+            .then_some(line)
     }
 
     fn least_squares<'a>(pts: impl Iterator<Item = &'a Point>, t0: i64) -> Option<Line> {

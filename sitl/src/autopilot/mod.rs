@@ -84,7 +84,7 @@ impl Autopilot {
         let behaviour = behaviour_of(flavour, sc);
         Ok(Autopilot {
             flavour,
-            streams: StreamTable::new(behaviour.default_streams(sc)),
+            streams: StreamTable::new(behaviour.default_streams(sc), behaviour.stream_schedule()),
             behaviour,
             truth,
             sensors,
@@ -288,10 +288,16 @@ impl Autopilot {
     ) {
         if self.streams.due(id::HIGHRES_IMU, boot_us, tol) {
             let (new_mag, new_baro) = self.sensors.take_new_mag_baro();
+            let [b_acc, b_gyro, b_mag] = self.behaviour.highres_bias(t);
+            let corrected = ImuReading {
+                accel_mps2: imu1.accel_mps2 - b_acc,
+                gyro_radps: imu1.gyro_radps - b_gyro,
+                ..*imu1
+            };
             let m = px4::highres_imu(
                 boot_us,
-                imu1,
-                self.sensors.last_mag(),
+                &corrected,
+                &(self.sensors.last_mag() - b_mag),
                 self.sensors.last_baro(),
                 new_mag,
                 new_baro,

@@ -20,7 +20,7 @@ use super::common;
 use crate::acceptance::Rules;
 use crate::scenario::Scenario;
 use crate::sensors::imu::ImuReading;
-use crate::streams::{StreamTable, id, period_us};
+use crate::streams::{Schedule, StreamTable, id, period_us};
 use crate::timesync::Px4Timesync;
 
 const G0: f64 = 9.806_65;
@@ -161,6 +161,10 @@ impl ArduPilot {
 impl FlavourBehaviour for ArduPilot {
     /// GPS1_DELAY_MS 0: "the receiver driver's own lag" (ArduPilot's
     /// default); integers as the nearest float (PARAM_ENCODE_C_CAST).
+    fn stream_schedule(&self) -> Schedule {
+        Schedule::CatchUp
+    }
+
     fn parameter(&self, name: &str) -> Option<PARAM_VALUE_DATA> {
         (name == "GPS1_DELAY_MS")
             .then(|| common::param_value(name, 0.0, MavParamType::MAV_PARAM_TYPE_INT16, 0, 1))

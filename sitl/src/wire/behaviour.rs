@@ -5,11 +5,12 @@
 //! Everything both flavours do alike stays in the autopilot.
 
 use mavlink::dialects::common::{MavAutopilot, MavMessage, PARAM_VALUE_DATA, TIMESYNC_DATA};
+use nalgebra::Vector3;
 
 use crate::acceptance::Rules;
 use crate::scenario::Scenario;
 use crate::sensors::onboard::OnboardEstimate;
-use crate::streams::StreamTable;
+use crate::streams::{Schedule, StreamTable};
 use crate::timesync::Px4Timesync;
 
 /// Where a flavour sends its frames: the autopilot encodes them (its
@@ -50,6 +51,15 @@ pub trait FlavourBehaviour: Send {
     /// it knows but sends only when asked (`None`); SET_MESSAGE_INTERVAL of
     /// any other id is denied.
     fn default_streams(&self, sc: &Scenario) -> Vec<(u32, Option<u64>)>;
+
+    /// What it subtracts from HIGHRES_IMU at scenario time `t_s`: accel
+    /// m/s², gyro rad/s, mag G (PX4: EKF2's bias estimates; zero elsewhere).
+    fn highres_bias(&self, _t_s: f64) -> [Vector3<f64>; 3] {
+        [Vector3::zeros(); 3]
+    }
+
+    /// How its stream scheduler decides a message is due.
+    fn stream_schedule(&self) -> Schedule;
 
     /// GPS_RAW_INT `time_usec` for a fix arriving at boot time `boot_us`,
     /// UNIX time `unix_us`.

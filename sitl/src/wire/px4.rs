@@ -23,7 +23,7 @@ use crate::acceptance::Rules;
 use crate::scenario::Scenario;
 use crate::sensors::baro::{BaroReading, isa_altitude_m};
 use crate::sensors::imu::ImuReading;
-use crate::streams::{StreamTable, id, period_us};
+use crate::streams::{Schedule, StreamTable, id, period_us};
 use crate::timesync::Px4Timesync;
 
 /// Accelerometer and gyro bits.
@@ -82,6 +82,8 @@ pub struct Px4 {
     gps_delay_ms: f64,
     /// IMU_INTEG_RATE: the simulated IMU's rate, Hz.
     imu_integ_rate_hz: f64,
+    /// HIGHRES_IMU minus a wandering "EKF2 bias" (`Scenario::px4_ekf2_bias_wander`).
+    bias_wander: bool,
 }
 
 impl Px4 {
@@ -93,6 +95,7 @@ impl Px4 {
             echo: None,
             gps_delay_ms: sc.gps.latency_ms,
             imu_integ_rate_hz: sc.imu.rate_hz,
+            bias_wander: sc.px4_ekf2_bias_wander,
         }
     }
 }
@@ -137,6 +140,42 @@ impl FlavourBehaviour for Px4 {
             _ => return None,
         };
         Some(common::param_value(name, value, t, index, 3))
+    }
+
+    /// A smooth wander per axis (incommensurate periods of 1.5–4 minutes),
+    /// from zero at t = 0 as EKF2 starts from zero.
+    fn highres_bias(&self, t_s: f64) -> [Vector3<f64>; 3] {
+        if !self.bias_wander {
+            return [Vector3::zeros(); 3];
+        }
+        let w = |period_s: f64, phase: f64| {
+            (t_s / period_s * std::f64::consts::TAU + phase).sin() - phase.sin()
+        };
+        [
+            Vector3::new(
+                0.2 * w(150.0, 0.3),
+                -0.15 * w(210.0, 1.1),
+                0.05 * w(97.0, 2.0),
+            ),
+            Vector3::new(
+                0.002 * w(180.0, 0.7),
+                -0.0015 * w(130.0, 1.9),
+                0.001 * w(240.0, 0.2),
+            ),
+            Vector3::new(
+                0.01 * w(170.0, 2.5),
+                0.02 * w(120.0, 0.4),
+                -0.005 * w(200.0, 1.3),
+            ),
+        ]
+    }
+
+    /// PX4's rule on the simulator's ticks; the onboard link's 4 MB/s gives
+    /// the main loop its 2.5 ms delay (`MAIN_LOOP_DELAY · 1000 / datarate`).
+    fn stream_schedule(&self) -> Schedule {
+        Schedule::Px4Loop {
+            loop_delay_us: 2500,
+        }
     }
 
     /// PX4 stamps the fix when its driver receives it (boot clock).
