@@ -550,7 +550,8 @@ def plot(f, off_ekf, off_odom, path):
     for name, s, e, _ in f.holds:
         axs[0].text(s - f.t0, 0, name, fontsize=7, va="bottom")
     for t, what in f.events:
-        axs[3].text(t - f.t0, axs[3].get_ylim()[0], what, color="g", fontsize=6, rotation=90, va="bottom")
+        if t >= a0 - 10:
+            axs[3].text(t - f.t0, axs[3].get_ylim()[0], what, color="g", fontsize=6, rotation=90, va="bottom")
     lim = [math.hypot(e[1], e[2]) for e in ee + oe]
     if lim:
         axs[0].set_ylim(0, max(0.3, 1.5 * sorted(lim)[int(0.99 * (len(lim) - 1))]))
@@ -630,6 +631,7 @@ def ulog_summary(out_dir, truth_csv):
         synced = lag != 0
         res["vision"] = {"n": int(len(lag)), "rate_hz": float(len(lag) / ((vo["timestamp"][-1] - vo["timestamp"][0]) * 1e-6)) if len(lag) > 1 else None,
                          "unsynced_fraction": float(np.mean(~synced)),
+                         "unsynced_fraction_air": float(np.mean(~synced[m])) if m.any() else None,
                          "first_synced_s": float(vo["timestamp"][synced][0] * 1e-6) if synced.any() else None,
                          "age_ms_p50_air": float(np.percentile(lag[m & synced], 50)) if (m & synced).any() else None,
                          "age_ms_p99_air": float(np.percentile(lag[m & synced], 99)) if (m & synced).any() else None}
