@@ -18,8 +18,12 @@
 //! The low pass averages SCALED_IMU's truncation to whole mg and mrad/s
 //! (what truncation leaves, ≤ 1 LSB, is a constant bias mavnav estimates).
 //! A difference beyond [`MAX_ACCEL_DIFF_MPS2`] / [`MAX_GYRO_DIFF_RADPS`] is
-//! not a bias but another IMU (SCALED_IMU is instance 0, HIGHRES_IMU the
-//! selected one): nothing is added and it is counted.
+//! a transient (the two messages sample a violent manoeuvre differently:
+//! 2–10 m/s² for a second on SIH) while it lasts less than
+//! [`NOT_ONE_IMU_AFTER_S`] — the last bias is held through it — and beyond
+//! that not a bias but another IMU (SCALED_IMU is instance 0, HIGHRES_IMU
+//! the selected one): from then on nothing is added for this boot (adding
+//! it on and off would step the IMU), and it is logged and counted.
 //!
 //! The magnetometer only with `decode.restore_px4_mag_bias`: SCALED_IMU's
 //! field is uncalibrated, so the difference is EKF2's bias *plus* the
@@ -38,6 +42,8 @@ pub const WARM_UP_S: f64 = 2.0 * TAU_S;
 pub const MAX_ACCEL_DIFF_MPS2: f64 = 1.5;
 pub const MAX_GYRO_DIFF_RADPS: f64 = 0.1;
 pub const MAX_MAG_DIFF_GAUSS: f64 = 0.3;
+/// A difference beyond them this long is another IMU, s.
+pub const NOT_ONE_IMU_AFTER_S: f64 = 5.0;
 
 /// A first-order low pass of one message's accel, gyro and mag.
 #[derive(Debug, Clone, Copy, Default)]
@@ -92,9 +98,16 @@ pub struct Px4BiasRestore {
     restore_mag: bool,
     /// HIGHRES_IMU samples with EKF2's bias added back.
     pub restored: u64,
-    /// Samples left as they came because the two messages differ by more
-    /// than any bias (not one IMU).
+    /// Samples left as they came because the two messages differed by more
+    /// than any bias (not one IMU): restoring stops for the boot.
     pub not_one_imu: u64,
+    given_up: bool,
+    /// The last bias within the limits, and since when (HIGHRES µs) the
+    /// difference has been beyond them.
+    last_good: Option<Ekf2Bias>,
+    beyond_since_us: Option<u64>,
+    /// Transients held through.
+    pub held: u64,
 }
 
 /// EKF2's biases as estimated: what HIGHRES_IMU lacks.
@@ -117,6 +130,7 @@ impl Px4BiasRestore {
         *self = Px4BiasRestore {
             restored: self.restored,
             not_one_imu: self.not_one_imu,
+            held: self.held,
             ..Px4BiasRestore::new(self.restore_mag)
         };
     }
@@ -154,6 +168,10 @@ impl Px4BiasRestore {
     /// EKF2's bias now, once both messages have run [`WARM_UP_S`] and agree
     /// as one IMU's would.
     pub fn bias(&mut self) -> Option<Ekf2Bias> {
+        if self.given_up {
+            self.not_one_imu += 1;
+            return None;
+        }
         if !self.warm() {
             return None;
         }
@@ -161,18 +179,38 @@ impl Px4BiasRestore {
             accel_mps2: self.scaled.accel - self.highres.accel,
             gyro_radps: self.scaled.gyro - self.highres.gyro,
         };
-        if b.accel_mps2.amax() > MAX_ACCEL_DIFF_MPS2 || b.gyro_radps.amax() > MAX_GYRO_DIFF_RADPS {
-            self.not_one_imu += 1;
+        let now_us = self.highres.last_us.unwrap_or(0);
+        if b.accel_mps2.amax() <= MAX_ACCEL_DIFF_MPS2 && b.gyro_radps.amax() <= MAX_GYRO_DIFF_RADPS
+        {
+            self.beyond_since_us = None;
+            self.last_good = Some(b);
+            self.restored += 1;
+            return Some(b);
+        }
+        let since = *self.beyond_since_us.get_or_insert(now_us);
+        if (now_us.saturating_sub(since) as f64) * 1e-6 < NOT_ONE_IMU_AFTER_S {
+            if let Some(held) = self.last_good {
+                self.held += 1;
+                self.restored += 1;
+                return Some(held);
+            }
             return None;
         }
-        self.restored += 1;
-        Some(b)
+        self.not_one_imu += 1;
+        self.given_up = true;
+        tracing::warn!(
+            accel_diff_mps2 = b.accel_mps2.amax(),
+            gyro_diff_radps = b.gyro_radps.amax(),
+            "PX4 SCALED_IMU and HIGHRES_IMU differ by more than a bias for {NOT_ONE_IMU_AFTER_S} s \
+             (not one IMU): HIGHRES_IMU is used as it comes for this boot (EKF2's bias estimates stay subtracted)"
+        );
+        None
     }
 
     /// What to add to a HIGHRES_IMU field: how EKF2's mag bias moved since
     /// the difference was first known (only with `restore_mag`).
     pub fn mag_correction(&mut self) -> Option<Vector3<f64>> {
-        if !self.restore_mag || !self.warm() {
+        if !self.restore_mag || self.given_up || !self.warm() {
             return None;
         }
         let d = self.scaled.mag? - self.highres.mag?;
@@ -252,9 +290,61 @@ mod tests {
             r.on_scaled(time_us, &Vector3::new(0.0, 0.0, -9.8), &z, None);
             // Another IMU, mounted upside down.
             r.on_highres(time_us, &Vector3::new(0.0, 0.0, 9.8), &z);
+            if k >= 1000 {
+                assert_eq!(r.bias(), None, "nothing good to hold");
+            }
+        }
+        assert_eq!(r.not_one_imu, 0, "beyond the limits only 4 s so far");
+        for k in 2000..2400u64 {
+            r.on_scaled(k * 4000, &Vector3::new(0.0, 0.0, -9.8), &z, None);
+            r.on_highres(k * 4000, &Vector3::new(0.0, 0.0, 9.8), &z);
         }
         assert_eq!(r.bias(), None);
         assert_eq!(r.not_one_imu, 1);
+        // Given up for the boot, even if they came to agree.
+        for k in 2000..4000u64 {
+            r.on_scaled(k * 4000, &Vector3::new(0.0, 0.0, -9.8), &z, None);
+            r.on_highres(k * 4000, &Vector3::new(0.0, 0.0, -9.8), &z);
+        }
+        assert_eq!(r.bias(), None);
+        r.reset();
+        for k in 4000..6000u64 {
+            r.on_scaled(k * 4000, &Vector3::new(0.0, 0.0, -9.8), &z, None);
+            r.on_highres(k * 4000, &Vector3::new(0.0, 0.0, -9.8), &z);
+        }
+        assert!(r.bias().is_some(), "a new boot tries again");
+    }
+
+    #[test]
+    fn a_transient_is_held_through() {
+        let mut r = Px4BiasRestore::new(false);
+        let z = Vector3::zeros();
+        let bias = Vector3::new(0.1, 0.0, 0.0);
+        let g = Vector3::new(0.0, 0.0, -9.8);
+        for k in 0..6000u64 {
+            let t = k * 4000;
+            // 0.5 s, 8 s in, where SCALED_IMU saw a 10 m/s² shock HIGHRES_IMU did not.
+            let shock = if (2000..2125).contains(&k) {
+                Vector3::new(0.0, 0.0, 10.0)
+            } else {
+                z
+            };
+            r.on_scaled(t, &(g + shock), &z, None);
+            r.on_highres(t, &(g - bias), &z);
+            if k > 1200 {
+                let b = r.bias().expect("held or fresh");
+                let err = (b.accel_mps2 - bias).amax();
+                // Before it exact; through it held or within the limit; the
+                // low pass forgets it over a few τ.
+                assert!(k >= 2000 || err < 0.02, "{k}: {err}");
+                assert!(err < MAX_ACCEL_DIFF_MPS2 + 0.1, "{k}: {err}");
+                if k == 5999 {
+                    assert!(err < 0.02, "{err}");
+                }
+            }
+        }
+        assert!(r.held > 0);
+        assert_eq!(r.not_one_imu, 0);
     }
 
     #[test]

@@ -268,7 +268,7 @@ impl FusionMonitor {
                 self.echoes
             )
         } else {
-            "no ODOMETRY echo (set MAV_ODOM_LP = 1 to see what PX4 received)".to_string()
+            "no ODOMETRY echo (PX4 versions with MAV_ODOM_LP stream back what they received when it is 1)".to_string()
         };
         let Some((flags, acc)) = self.estimator_status else {
             return (
@@ -280,7 +280,10 @@ impl FusionMonitor {
             EstimatorStatusFlags::ESTIMATOR_VELOCITY_HORIZ
                 | EstimatorStatusFlags::ESTIMATOR_POS_HORIZ_REL
                 | EstimatorStatusFlags::ESTIMATOR_POS_HORIZ_ABS,
-        ) && !flags.contains(EstimatorStatusFlags::ESTIMATOR_CONST_POS_MODE);
+        );
+        // CONST_POS_MODE alone is no aiding; PX4 main sets it beside the
+        // aiding bits while the vehicle rests (0x01ef after landing with
+        // vision fused throughout), so it does not veto them.
         if !aided && self.settled() {
             return (
                 Fusion::No,

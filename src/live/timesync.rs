@@ -171,15 +171,30 @@ impl BootClock {
             });
         }
         let mut line = Self::least_squares(self.points(), t0)?;
+        self.lower_to_envelope(&mut line);
         let kept = self
             .points()
             .filter(|p| p.off_us as f64 - line.at(p.local_us) <= STALL_US);
         if let Some(refit) = Self::least_squares(kept, t0) {
             line = refit;
+            self.lower_to_envelope(&mut line);
         }
         (MIN_RATE..=MAX_RATE)
             .contains(&(1.0 - line.skew))
             .then_some(line)
+    }
+
+    /// Move the line down onto the lowest bucket: a delay is never
+    /// negative, so the least-delayed bucket is the nearest to the clock,
+    /// and a stall of several buckets (all late) cannot lift the line.
+    fn lower_to_envelope(&self, line: &mut Line) {
+        let lowest = self
+            .points()
+            .map(|p| p.off_us as f64 - line.at(p.local_us))
+            .fold(f64::INFINITY, f64::min);
+        if lowest.is_finite() {
+            line.a_us += lowest;
+        }
     }
 
     fn least_squares<'a>(pts: impl Iterator<Item = &'a Point>, t0: i64) -> Option<Line> {
@@ -325,21 +340,22 @@ mod tests {
         let mut local = 0;
         for k in 0..4000u64 {
             let boot = (k as f64 * 5000.0 * rate) as u64;
-            // 1.2 s of every sample 150 ms late, 10 s in.
-            let stall = if (2000..2240).contains(&k) {
+            // 3 s of every sample 150 ms late (six buckets), 10 s in.
+            let stall = if (2000..2600).contains(&k) {
                 150_000
             } else {
                 0
             };
             local = 1_000_000_000 + k * 5000 + 500 + jitter(k, 3000) + stall;
             c.observe(local, boot);
-            if k == 2239 {
+            if k == 2599 {
                 let err = c.boot_now_us(local).unwrap() as f64 - true_boot(rate, local);
                 assert!(err > -3000.0, "in the stall: {err} µs");
             }
         }
         let err = c.boot_now_us(local).unwrap() as f64 - true_boot(rate, local);
-        assert!((-1500.0..=0.0).contains(&err), "{err} µs");
+        // Within a millisecond either way (the slope fitted without the stall).
+        assert!((-1500.0..=1000.0).contains(&err), "{err} µs");
         assert_eq!(c.steps, 0);
     }
 
