@@ -213,16 +213,31 @@ def nearest(series, t):
     return best if abs(best[0] - t) < 0.1 else None
 
 
-def offset_on_ground(series, truth, t_end):
-    """Mean of (series − truth) over the 5 s before t_end (on the ground)."""
+def offset_on_ground(series, truth, t_end, truth_at=None):
+    """Mean of (series − truth) over the 5 s before t_end (on the ground).
+    `truth_at(t)`: the truth row at t (default: the nearest sample within
+    0.1 s; harness/px4.py passes its interpolating lookup)."""
+    at = truth_at or (lambda t: nearest(truth, t))
     d = [[], [], []]
     for s in series:
         if t_end - 5.0 <= s[0] <= t_end:
-            tr = nearest(truth, s[0])
+            tr = at(s[0])
             if tr:
                 for k in range(3):
                     d[k].append(s[1 + k] - tr[1 + k])
     return [sum(x) / len(x) if x else 0.0 for x in d]
+
+
+def pyplot():
+    """matplotlib's pyplot (Agg), or None with a message when it is missing."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("no matplotlib: plot skipped (pip install matplotlib)")
+        return None
+    return plt
 
 
 def horizontal_errors(series, truth, off, t0, t1):
@@ -273,12 +288,8 @@ def score(f):
 
 def plot(f, off_ekf, off_odom, path):
     """Errors against time and the track; skipped with a message without matplotlib."""
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("no matplotlib: plot skipped (pip install matplotlib)")
+    plt = pyplot()
+    if plt is None:
         return
     t_up, t_down = f.airborne
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(12, 10), gridspec_kw={"height_ratios": [1, 1.3]})

@@ -93,7 +93,7 @@ import time
 from pymavlink import mavutil
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from ardupilot import ned_of, rms  # noqa: E402  (same folder; pymavlink already set to MAVLink 2)
+from ardupilot import ned_of, offset_on_ground, pyplot, rms  # noqa: E402  (same folder; pymavlink already set to MAVLink 2)
 
 PARAMS = {
     "common": {
@@ -369,18 +369,6 @@ class Flight:
         self.segments.append((name, t0, time.time()))
 
 
-def offset_on_ground(series, truth, t_end):
-    """Mean of (series − truth) over the 5 s before t_end (on the ground)."""
-    d = [[], [], []]
-    for s in series:
-        if t_end - 5.0 <= s[0] <= t_end:
-            tr = truth.at(s[0])
-            if tr:
-                for k in range(3):
-                    d[k].append(s[1 + k] - tr[1 + k])
-    return [sum(x) / len(x) if x else 0.0 for x in d]
-
-
 def errors(series, truth, off, t0, t1):
     """(t, eN, eE, eD, evN, evE, evD) of series (offset removed) vs truth in [t0, t1]."""
     out = []
@@ -405,8 +393,8 @@ def mean(v):
 
 def score(f):
     t_up, t_down = f.airborne
-    off_ekf = offset_on_ground(f.ekf, f.truth, t_up - 1.0)
-    off_odom = offset_on_ground(f.odom, f.truth, t_up - 1.0)
+    off_ekf = offset_on_ground(f.ekf, None, t_up - 1.0, f.truth.at)
+    off_odom = offset_on_ground(f.odom, None, t_up - 1.0, f.truth.at)
     # Vehicle vs setpoint (truth in the EKF frame) in each settled hold.
     per_hold, all_h, all_v = [], [], []
     means = {}
@@ -488,12 +476,9 @@ def score(f):
 
 
 def plot(f, off_ekf, off_odom, path):
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("no matplotlib: plot skipped (pip install matplotlib)")
+    """Errors against time and the track; skipped with a message without matplotlib."""
+    plt = pyplot()
+    if plt is None:
         return
     t_up, t_down = f.airborne
     a0, a1 = t_up - 5, t_down + 5
