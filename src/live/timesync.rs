@@ -22,7 +22,11 @@
 //! autopilot's clock rate against ours is `1 − b`. A bucket far above the
 //! line (a stalled link) is left out of the fit; a sample below the line
 //! pulls the offset down at once (a clock step, or a better sample); a bucket
-//! far below it restarts the fit (the autopilot's clock stepped).
+//! far below it restarts the fit (the autopilot's clock stepped), and so do
+//! [`PAUSE_BUCKETS`] buckets in a row far above it: PX4's lockstep SITL
+//! pauses its clock now and then (75–310 ms jumps, measured), and a link
+//! stall's burst brings fresh samples back to the floor within a bucket. A
+//! restarted fit keeps the last fitted rate until it has its own.
 //!
 //! Fixed-size state: observing a sample allocates nothing.
 
@@ -40,6 +44,9 @@ const STEP_US: f64 = 50_000.0;
 /// may run 50 times slower or 100 times faster than wall time).
 const MIN_RATE: f64 = 0.02;
 const MAX_RATE: f64 = 100.0;
+/// This many buckets in a row above the line by more than [`STALL_US`]:
+/// the autopilot's clock paused (it stepped back against ours).
+pub const PAUSE_BUCKETS: usize = 3;
 /// The fit needs this much history to estimate a rate, µs.
 const MIN_RATE_SPAN_US: f64 = 1_500_000.0;
 
@@ -78,6 +85,10 @@ pub struct BootClock {
     bucket_start_us: Option<i64>,
     current: Option<Point>,
     line: Option<Line>,
+    /// The last fitted rate's skew, kept across a restarted fit.
+    last_skew: Option<f64>,
+    /// Buckets in a row above the line by more than [`STALL_US`].
+    above_in_a_row: usize,
     /// Times the fit restarted because the autopilot's clock stepped.
     pub steps: u64,
 }
@@ -100,6 +111,8 @@ impl BootClock {
             bucket_start_us: None,
             current: None,
             line: None,
+            last_skew: None,
+            above_in_a_row: 0,
             steps: 0,
         }
     }
@@ -134,17 +147,35 @@ impl BootClock {
     /// A finished bucket's minimum: into the ring, and refit.
     fn push(&mut self, p: Point) {
         // Only a fitted rate can tell a step from a fast clock's drift.
+        let mut keep_newest = None;
         if let Some(l) = self.line.filter(|l| l.rated) {
             let residual = p.off_us as f64 - l.at(p.local_us);
+            self.above_in_a_row = if residual > STALL_US {
+                self.above_in_a_row + 1
+            } else {
+                0
+            };
             if residual < -STEP_US {
                 self.steps += 1;
                 self.len = 0;
+            } else if self.above_in_a_row >= PAUSE_BUCKETS {
+                // The clock paused: the fit starts again from the buckets
+                // after the pause (this one and the ones before it).
+                self.steps += 1;
+                keep_newest = Some(PAUSE_BUCKETS - 1);
+                self.above_in_a_row = 0;
             }
+        }
+        if let Some(n) = keep_newest {
+            self.len = self.len.min(n);
         }
         self.ring[self.head] = p;
         self.head = (self.head + 1) % BUCKETS;
         self.len = (self.len + 1).min(BUCKETS);
         self.line = self.fit();
+        if let Some(l) = self.line.filter(|l| l.rated) {
+            self.last_skew = Some(l.skew);
+        }
     }
 
     fn points(&self) -> impl Iterator<Item = &Point> {
@@ -162,12 +193,17 @@ impl BootClock {
             .map(|p| (t0 - p.local_us) as f64)
             .fold(0.0, f64::max);
         if self.len < 3 || span < MIN_RATE_SPAN_US {
-            let a = self.points().map(|p| p.off_us).min()? as f64;
+            // Too short for a rate: the last one fitted, if any.
+            let skew = self.last_skew.unwrap_or(0.0);
+            let a = self
+                .points()
+                .map(|p| p.off_us as f64 - skew * (p.local_us - t0) as f64)
+                .fold(f64::INFINITY, f64::min);
             return Some(Line {
                 t0_us: t0,
                 a_us: a,
-                skew: 0.0,
-                rated: false,
+                skew,
+                rated: self.last_skew.is_some(),
             });
         }
         let mut line = Self::least_squares(self.points(), t0)?;
@@ -340,15 +376,16 @@ mod tests {
         let mut local = 0;
         for k in 0..4000u64 {
             let boot = (k as f64 * 5000.0 * rate) as u64;
-            // 3 s of every sample 150 ms late (six buckets), 10 s in.
-            let stall = if (2000..2600).contains(&k) {
+            // 1.2 s of every sample 150 ms late (a queue; fewer than
+            // PAUSE_BUCKETS buckets, else it is the clock pausing), 10 s in.
+            let stall = if (2000..2240).contains(&k) {
                 150_000
             } else {
                 0
             };
             local = 1_000_000_000 + k * 5000 + 500 + jitter(k, 3000) + stall;
             c.observe(local, boot);
-            if k == 2599 {
+            if k == 2239 {
                 let err = c.boot_now_us(local).unwrap() as f64 - true_boot(rate, local);
                 assert!(err > -3000.0, "in the stall: {err} µs");
             }
@@ -382,6 +419,38 @@ mod tests {
         assert!((-1500.0..=0.0).contains(&err), "{err} µs");
         assert_eq!(c.steps, 1);
         assert!((c.rate().unwrap() - rate).abs() < 5e-4);
+    }
+
+    /// PX4's lockstep SITL pauses its clock now and then: arrival − stamp
+    /// jumps up 75–310 ms and stays. The mapping follows within two
+    /// seconds of each pause, instead of running ahead for 8 s.
+    #[test]
+    fn a_paused_autopilot_clock_is_followed() {
+        let rate = 0.985;
+        let mut c = BootClock::new();
+        let mut paused_us = 0u64;
+        let mut worst_after = 0.0f64;
+        for k in 0..12_000u64 {
+            // Paused 100 ms every 12 s, 310 ms once.
+            if k > 0 && k % 2400 == 0 {
+                paused_us += if k == 7200 { 310_000 } else { 100_000 };
+            }
+            let local = 1_000_000_000 + k * 5000 + 500 + jitter(k, 3000);
+            let boot = ((k * 5000) as f64 * rate) as u64 - (paused_us as f64 * rate) as u64;
+            c.observe(local, boot);
+            let since_pause = k % 2400;
+            if k > 2400 && since_pause > 400 {
+                let truth = (local as f64 - 1e9 - paused_us as f64) * rate;
+                let err = c.boot_now_us(local).unwrap() as f64 - truth;
+                worst_after = worst_after.max(err.abs());
+            }
+        }
+        assert!(
+            worst_after < 5000.0,
+            "{worst_after} µs more than 2 s after a pause"
+        );
+        assert_eq!(c.steps, 4);
+        assert!((c.rate().unwrap() - rate).abs() < 1e-3);
     }
 
     #[test]
